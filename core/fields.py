@@ -19,7 +19,7 @@ import numpy as np
 
 from .params import TermSpec
 
-__all__ = ["sample_term", "sample_sparse_events", "correlated_uniform"]
+__all__ = ["sample_term", "sample_sparse_events", "correlated_uniform", "CorrelatedNoise", "CorrelatedTerm"]
 
 
 def sample_term(spec: TermSpec, shape: tuple[int, int], rng: np.random.Generator,
@@ -78,42 +78,135 @@ def _hash_normal(key: int, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
     """Standard normal numbers indexed by (key, row, col): the same for a lattice site on any grid.
 
     SplitMix64 (Steele et al., OOPSLA 2014) finaliser of the packed site index,
-    mapped to (0, 1) and through the inverse normal CDF.
+    mapped to (0, 1) and through the inverse normal CDF. In-place uint64
+    arithmetic (no temporaries beyond one shift buffer).
     """
     from scipy.special import ndtri
 
-    r = (rows.astype(np.int64)[:, None] & 0xFFFFFFFF).astype(np.uint64)
-    c = (cols.astype(np.int64)[None, :] & 0xFFFFFFFF).astype(np.uint64)
-    z = (r << np.uint64(32)) | c
-    z ^= np.uint64(key & 0xFFFFFFFFFFFFFFFF)
+    u64 = np.uint64
+    r = (rows.astype(np.int64)[:, None] & 0xFFFFFFFF).astype(u64)
+    c = (cols.astype(np.int64)[None, :] & 0xFFFFFFFF).astype(u64)
+    z = np.bitwise_or(np.left_shift(r, u64(32)), c)
+    z ^= u64(key & 0xFFFFFFFFFFFFFFFF)
+    t = np.empty_like(z)
     for _ in range(2):
-        z = z + _GOLDEN
-        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-        z = z ^ (z >> np.uint64(31))
-    u = ((z >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0 ** -53
-    return ndtri(u)
+        z += _GOLDEN
+        np.right_shift(z, u64(30), out=t)
+        z ^= t
+        z *= u64(0xBF58476D1CE4E5B9)
+        np.right_shift(z, u64(27), out=t)
+        z ^= t
+        z *= u64(0x94D049BB133111EB)
+        np.right_shift(z, u64(31), out=t)
+        z ^= t
+    np.right_shift(z, u64(11), out=z)
+    u = z.astype(np.float64)
+    u += 0.5
+    u *= 2.0 ** -53
+    return ndtri(u, out=u)
+
+
+def _kernel(sig: float) -> np.ndarray:
+    """Taps t = −R … R (R = ⌈4σ⌉) of a 1-D Gaussian, scaled so that Σ k_t² = 1 (float32).
+
+    Two passes (rows, then columns) of unit white noise give a field of variance
+    (Σ k_t²)² = 1, so no estimate of the smoothed field's spread is needed.
+    """
+    R = int(np.ceil(4.0 * sig))
+    t = np.arange(-R, R + 1, dtype=np.float64)
+    k = np.exp(-0.5 * (t / sig) ** 2)
+    return (k / np.sqrt(np.sum(k * k))).astype(np.float32)
+
+
+def _smooth_axis(z: np.ndarray, k: np.ndarray, axis: int) -> np.ndarray:
+    """Σ_t k_t z[i + t] along ``axis`` (valid part: 2R shorter), taps added in order t = 0 … 2R.
+
+    Each output depends only on its own 2R + 1 inputs, added in the same order
+    whatever the window, so a window of a field has exactly the values of the
+    field computed whole (what active-tile stepping needs to give the same bits).
+    """
+    n = z.shape[axis] - k.size + 1
+    take = (lambda t: z[t:t + n]) if axis == 0 else (lambda t: z[:, t:t + n])
+    acc = np.multiply(take(0), k[0])
+    tmp = np.empty_like(acc)
+    for t in range(1, k.size):
+        np.multiply(take(t), k[t], out=tmp)
+        acc += tmp
+    return acc
+
+
+class CorrelatedNoise:
+    """A spatially correlated field whose value in every element is U(0, 1), on any window.
+
+    White Gaussian noise on a lattice of cells ``cell`` elements wide (one value
+    per thesis element when ``cell = 1/element_scale``) is smoothed with a
+    Gaussian kernel of standard deviation ``length`` elements (truncated at 4σ,
+    normalised to unit variance, see :func:`_kernel`) and mapped through the
+    normal CDF Φ, so that every element is exactly U(0, 1) and elements closer
+    than about ``length`` have similar values (correlation exp(−r²/4·length²)).
+
+    The noise of a lattice site depends only on ``key`` and on the site's
+    position relative to the grid centre ``(H // 2, W // 2)`` (where
+    :meth:`core.presets.Preset.seeds_for` puts the lesion), not on the grid's
+    size or element scale: the same key gives the same field in mm on any grid
+    and at any element scale, so a lesion keeps its shape when it is simulated
+    on coarser elements (docs/model.md, resolution independence). The smoothing
+    is a direct separable convolution, so :meth:`window` gives exactly (bit for
+    bit) the values of the whole field there: active-tile stepping draws the
+    field only where lesions are (cost follows the lesions, issue #3).
+    """
+
+    def __init__(self, shape: tuple[int, int], length: float, key: int, cell: float = 1.0) -> None:
+        self.shape = (int(shape[0]), int(shape[1]))
+        self.key, self.cell = int(key), float(cell)
+        self.sig = float(length) / self.cell            # kernel σ in lattice cells
+        self.k = _kernel(self.sig)
+        self.R = (self.k.size - 1) // 2
+
+    def _positions(self, i0: int, i1: int, axis: int) -> np.ndarray:
+        """Lattice coordinates of elements i0 … i1 − 1 along ``axis`` (centre at 0)."""
+        return (np.arange(i0, i1) - self.shape[axis] // 2) / self.cell
+
+    def window(self, r0: int, r1: int, c0: int, c1: int, chunk: int = 64) -> np.ndarray:
+        """Values of elements [r0, r1) × [c0, c1) of the field, float64 in (0, 1).
+
+        Worked in bands of ``chunk`` lattice rows so that the passes stay in cache
+        (the band edges do not change any value).
+        """
+        from scipy.special import ndtr
+
+        ys, xs = self._positions(r0, r1, 0), self._positions(c0, c1, 1)
+        iy, ix = np.floor(ys).astype(np.int64), np.floor(xs).astype(np.int64)
+        wy, wx = ys - iy, xs - ix
+        exact = not (wy.any() or wx.any())               # elements on lattice sites (cell = 1)
+        # lattice sites whose smoothed values are needed, then the noise around them
+        lr0, lr1 = int(iy[0]), int(iy[-1]) + (1 if exact else 2)
+        lc0, lc1 = int(ix[0]), int(ix[-1]) + (1 if exact else 2)
+        R = self.R
+        rows, cols = np.arange(lr0 - R, lr1 + R), np.arange(lc0 - R, lc1 + R)
+        a = np.empty((rows.size, lc1 - lc0), np.float32)       # noise smoothed along rows
+        for b in range(0, rows.size, chunk):
+            z = _hash_normal(self.key, rows[b:b + chunk], cols).astype(np.float32)
+            a[b:b + chunk] = _smooth_axis(z, self.k, 1)
+        g = np.empty((lr1 - lr0, lc1 - lc0), np.float32)        # then along columns
+        for b in range(0, g.shape[0], chunk):
+            g[b:b + chunk] = _smooth_axis(a[b:b + chunk + 2 * R], self.k, 0)
+        if exact:
+            v = g[iy - lr0][:, ix - lc0].astype(np.float64)
+        else:                                             # bilinear between lattice sites
+            y, x = iy - lr0, ix - lc0
+            g = g.astype(np.float64)
+            wy, wx = wy[:, None], wx[None, :]
+            v = ((1 - wy) * ((1 - wx) * g[np.ix_(y, x)] + wx * g[np.ix_(y, x + 1)])
+                 + wy * ((1 - wx) * g[np.ix_(y + 1, x)] + wx * g[np.ix_(y + 1, x + 1)]))
+        return ndtr(v)
 
 
 def correlated_uniform(shape: tuple[int, int], length: float, rng: np.random.Generator,
                        cell: float = 1.0) -> np.ndarray:
-    """A spatially correlated field whose value in every element is U(0, 1).
+    """A spatially correlated field whose value in every element is U(0, 1) (whole grid).
 
-    White Gaussian noise on a lattice of cells ``cell`` elements wide (one value
-    per thesis element when ``cell = 1/element_scale``) is smoothed with a
-    Gaussian kernel of standard deviation ``length`` elements, divided by its
-    exact standard deviation and mapped through the normal CDF Φ, so that every
-    element is exactly U(0, 1) and elements closer than about ``length`` have
-    similar values (correlation exp(−r²/4·length²) of the Gaussian field).
-
-    The noise of a lattice site depends only on the generator's state and on
-    the site's position relative to the grid centre ``(H // 2, W // 2)`` (where
-    :meth:`core.presets.Preset.seeds_for` puts the lesion), not on the grid's
-    size or element scale: the same seed gives the same field in mm on any grid
-    and at any element scale, so a lesion keeps its shape when it is simulated
-    on coarser elements (docs/model.md, resolution independence). Smoothing is
-    done in Fourier space on the lattice padded by 4·length on every side, so
-    the wrap-around of the FFT does not reach the grid.
+    See :class:`CorrelatedNoise`; only one integer is drawn from ``rng`` (the noise key).
 
     Parameters
     ----------
@@ -122,7 +215,7 @@ def correlated_uniform(shape: tuple[int, int], length: float, rng: np.random.Gen
     length : float
         Correlation length (kernel σ) in elements, > 0.
     rng : numpy.random.Generator
-        Only one integer is drawn from it (the noise key).
+        Source of the noise key.
     cell : float
         Edge of a noise-lattice cell in elements, > 0.
 
@@ -130,45 +223,44 @@ def correlated_uniform(shape: tuple[int, int], length: float, rng: np.random.Gen
     -------
     ndarray (H, W) float64 in (0, 1)
     """
-    from scipy.special import ndtr
-
-    H, W = int(shape[0]), int(shape[1])
     key = int(rng.integers(0, 2 ** 63, dtype=np.int64))
-    sig = float(length) / float(cell)              # kernel σ in lattice cells
-    pad = int(np.ceil(4.0 * sig)) + 2
-    # element i sits at (i − centre)·… lattice cells from the centre
-    ys = (np.arange(H) - H // 2) / float(cell)
-    xs = (np.arange(W) - W // 2) / float(cell)
-    r0, c0 = int(np.floor(ys[0])) - pad, int(np.floor(xs[0])) - pad
-    rows = np.arange(r0, int(np.ceil(ys[-1])) + pad + 1)
-    cols = np.arange(c0, int(np.ceil(xs[-1])) + pad + 1)
-    z = _hash_normal(key, rows, cols)
-    fy = np.fft.fftfreq(rows.size)[:, None]
-    fx = np.fft.rfftfreq(cols.size)[None, :]
-    h = np.exp(-2.0 * (np.pi * sig) ** 2 * (fy * fy + fx * fx))
-    zf = np.fft.irfft2(np.fft.rfft2(z) * h, s=z.shape)
-    # variance of filtered unit white noise: mean of |h|² over the full spectrum (Parseval)
-    h2 = h * h
-    nyq = h2[:, -1].sum() if cols.size % 2 == 0 and cols.size > 1 else 0.0
-    zf /= np.sqrt((2.0 * h2.sum() - h2[:, 0].sum() - nyq) / z.size)
-    # sample at the element positions (bilinear; exact lattice sites when cell = 1)
-    y, x = ys - r0, xs - c0
-    iy, ix = np.floor(y).astype(np.int64), np.floor(x).astype(np.int64)
-    wy, wx = (y - iy)[:, None], (x - ix)[None, :]
-    iy1, ix1 = np.minimum(iy + 1, rows.size - 1), np.minimum(ix + 1, cols.size - 1)
-    g = ((1 - wy) * ((1 - wx) * zf[np.ix_(iy, ix)] + wx * zf[np.ix_(iy, ix1)])
-         + wy * ((1 - wx) * zf[np.ix_(iy1, ix)] + wx * zf[np.ix_(iy1, ix1)]))
-    return ndtr(g)
+    H, W = int(shape[0]), int(shape[1])
+    return CorrelatedNoise((H, W), length, key, cell).window(0, H, 0, W)
+
+
+class CorrelatedTerm:
+    """A uniform or bimodal term drawn from correlated fields, evaluated window by window.
+
+    Draws its noise keys from ``rng`` when made (one for uniform; two for bimodal:
+    which mode and where in it, both correlated, so patches of low and high D), so
+    it consumes the generator exactly as drawing the whole field does.
+    :meth:`window` gives the float32 term values of any window, bit-identical to
+    the same window of :meth:`whole` (thesis §4.4: G_f for colour variation,
+    D_f for irregular borders).
+    """
+
+    def __init__(self, spec: TermSpec, shape: tuple[int, int], rng: np.random.Generator) -> None:
+        self.spec, self.shape = spec, (int(shape[0]), int(shape[1]))
+        n = 1 if spec.kind == "uniform" else 2
+        keys = [int(rng.integers(0, 2 ** 63, dtype=np.int64)) for _ in range(n)]
+        self.noise = [CorrelatedNoise(self.shape, spec.correlation, k, spec.noise_cell) for k in keys]
+
+    def window(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+        """float32 values of elements [r0, r1) × [c0, c1)."""
+        spec = self.spec
+        u = self.noise[0].window(r0, r1, c0, c1)
+        if spec.kind == "uniform":
+            return (spec.low + (spec.high - spec.low) * u).astype(np.float32)
+        first = self.noise[1].window(r0, r1, c0, c1) < spec.share
+        return (spec.low + np.where(first, spec.high - spec.low, spec.high2 - spec.low) * u).astype(np.float32)
+
+    def whole(self) -> np.ndarray:
+        return self.window(0, self.shape[0], 0, self.shape[1])
 
 
 def _sample_correlated(spec: TermSpec, shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
     """A uniform or bimodal term drawn from correlated fields (same per-element law)."""
-    u = correlated_uniform(shape, spec.correlation, rng, spec.noise_cell)
-    if spec.kind == "uniform":
-        return (spec.low + (spec.high - spec.low) * u).astype(np.float32)
-    # bimodal: which mode and where in it, both correlated (patches of low and high D)
-    first = correlated_uniform(shape, spec.correlation, rng, spec.noise_cell) < spec.share
-    return (spec.low + np.where(first, spec.high - spec.low, spec.high2 - spec.low) * u).astype(np.float32)
+    return CorrelatedTerm(spec, shape, rng).whole()
 
 
 def sample_sparse_events(spec: TermSpec, n_elements: int,

@@ -27,6 +27,13 @@ docs/model.md):
   differ from healthy skin (dilated by one tile) are stepped, as rectangular
   boxes. Healthy elements in dense stepping map exactly onto themselves, so this
   gives **bit-identical** results to dense stepping (tested).
+* The per-element coefficients of F and B (their growth, carrying capacity and
+  diffusion folded into a, dt·G/L, dt·D) are computed only on the boxes that
+  are stepped, block by block, and spatially correlated terms are drawn there
+  (:class:`core.fields.CorrelatedTerm`): every operation is elementwise or, for
+  the correlated noise, position by position, so a block gets the bits of the
+  whole-grid computation. A box that does not change between intervals keeps
+  its compiled patch.
 * Every few steps, deviations below ``cutoff`` × healthy value are set to exactly
   healthy (in both modes), a minimum viable population.
 """
@@ -40,7 +47,7 @@ from typing import Literal
 
 import numpy as np
 
-from .fields import sample_sparse_events, sample_term
+from .fields import CorrelatedTerm, sample_sparse_events, sample_term
 from .params import TERM_NAMES, ModelParams, TermSpec
 from .seeding import Seed, apply_seeds, seed_window
 from .stepping import (BLOCK_FLUSH, F32, FIELDS, FLUSH_EVERY, LIMIT, REACTION_LIMIT, TILE, _f, _nonzero,
@@ -55,6 +62,12 @@ _OWNER = {"E": "M", "P_md": "M", "D_m": "M", "P_nb": "N", "P_nf": "N", "P_nw": "
           "S_fn": "N", "S_wn": "N", "D_n": "N", "P_wb": "W", "S_bw": "W", "S_fw": "W", "S_nw": "W",
           "D_w": "W", "P_fb": "F", "G_f": "F", "L_f": "F", "S_bf": "F", "S_nf": "F", "S_wf": "F",
           "D_f": "F", "G_b": "B", "L_b": "B", "S_fb": "B", "S_nb": "B", "S_wb": "B", "D_b": "B"}
+
+
+# Correlated terms drawn lazily, window by window (the own terms of F and B, which no
+# whole-grid check reads; see SimulationJob._lazy_own_terms), and the edge of a fill block.
+_LAZY = ("G_f", "L_f", "D_f", "G_b", "L_b", "D_b")
+_FILL = 32
 
 
 class Cancelled(Exception):
@@ -225,10 +238,15 @@ class SimulationJob:
                     self._events_resampled.append(name)
                 else:
                     self._events_fixed[name] = sample_sparse_events(spec, H * W, rng)
+            elif name in _LAZY and spec.correlation > 0 and spec.kind in ("uniform", "bimodal") \
+                    and not spec.resample and p.diffusion_form == "literal":
+                vals[name] = CorrelatedTerm(spec, (H, W), rng)   # drawn where boxes are
             else:
                 if spec.resample and spec.kind != "constant":
                     self._dense_resampled.append(name)
                 vals[name] = sample_term(spec, (H, W), rng, name)
+        if self._dense_resampled:     # coefficients are rebuilt every interval: draw once
+            vals = {n: x.whole() if isinstance(x, CorrelatedTerm) else x for n, x in vals.items()}
         self._vals = vals
         self._route = {"P_nb": ("N", "B"), "P_nf": ("N", "F"), "P_nw": ("N", "W"),
                        "P_fb": ("F", "B"), "P_wb": ("W", "B")}
@@ -254,7 +272,17 @@ class SimulationJob:
         self._forced_tiles = self._tiles_of(self._forced)
         if self._dense_resampled:
             self.mode = "dense"
-        self._active = self._tiles_of(self._nonzero_elements()) | self._forced_tiles
+        if state is None:     # healthy skin and seeds: only the seeds' windows can differ
+            nz = np.zeros(self._tiles_shape, bool)
+            for s in self._seeds:
+                rs, cs, _ = seed_window(s, self.shape)
+                box = (rs.start // TILE * TILE, min(-(-rs.stop // TILE) * TILE, H),
+                       cs.start // TILE * TILE, min(-(-cs.stop // TILE) * TILE, W))
+                t = self._tile_any(self._nonzero_elements(box))
+                nz[box[0] // TILE:box[0] // TILE + t.shape[0], box[2] // TILE:box[2] // TILE + t.shape[1]] |= t
+        else:
+            nz = self._tiles_of(self._nonzero_elements())
+        self._active = nz | self._forced_tiles
 
     def _build_coefficients(self) -> None:
         p, v, mask, dt = self.params, self._vals, self.mask, self.dt_sub
@@ -274,6 +302,7 @@ class SimulationJob:
         scale = dt / 6.0 if lap9 else dt
         conservative = p.diffusion_form == "conservative"
         self_a, diff = {}, {}
+        self._cnt, self._scale = cnt, scale
         for k, dname in zip(FIELDS, ("D_m", "D_n", "D_w", "D_f", "D_b")):
             D = v[dname]
             if not _nonzero(D):
@@ -282,6 +311,8 @@ class SimulationJob:
                 faces = self._faces(D, scale, lap9)
                 diff[k] = ("cons", [(dr, dc, _padded(f, mask, 0.0, shp)) for dr, dc, f in faces])
                 self_a[k] = 1.0 - sum(f for _, _, f in faces)
+            elif k in ("W", "F", "B"):
+                diff[k], self_a[k] = "own", None      # folded in _own_terms (window by window)
             else:
                 Dd = _f(D * scale)
                 diff[k] = ("lit", _padded(Dd if mask is None else np.where(mask, Dd, 0), mask, 0.0, shp))
@@ -304,16 +335,26 @@ class SimulationJob:
                    "cpl": [(y, P(-s[f"S_{y.lower()}n"], 0.0)) for y in ("B", "F", "W")
                            if on[y] and _nonzero(s[f"S_{y.lower()}n"])]}
         # W, F, B: X' = X·(a + dt G − dt (G/L) X) + D-term + Σ coupling·Y  ("Nl" = N itself)
-        def pop(k, decay, G, L, cpl):
-            g = _nonzero(G)
-            return {"a": P(self_a[k] - decay + (G * dt if g else 0.0), 1.0),
-                    "gl": P(G * dt / L, 0.0) if g else None, "k": None, "diff": diff[k],
+        self._own = {"W": (v["D_w"], cwb, 0.0, 1.0), "F": (v["D_f"], cfb, v["G_f"], v["L_f"]),
+                     "B": (v["D_b"], 0.0, v["G_b"], v["L_b"])}
+        self._grows = {k: _nonzero(o[2]) for k, o in self._own.items()}   # (decided on the whole grid)
+        self._self_a = self_a
+        self._lazy, self._filled = {}, None
+
+        def pop(k, cpl):
+            if on[k] and k != "W" and any(isinstance(x, (CorrelatedTerm, np.ndarray)) for x in self._own[k]):
+                a, gl, Dd = self._lazy_own_terms(k)    # filled where boxes are (_ensure_coefficients)
+            else:
+                a, gl, Dd = self._own_terms(k, (0, H, 0, W))
+                a = P(a, 1.0)
+                gl = None if gl is None else P(gl, 0.0)
+                if Dd is not None:
+                    Dd = _padded(Dd if mask is None else np.where(mask, Dd, 0), mask, 0.0, shp)
+            return {"a": a, "gl": gl, "k": None, "diff": ("lit", Dd) if diff[k] == "own" else diff[k],
                     "cpl": [(y, P(q, 0.0)) for y, q in cpl if _nonzero(q) and (y == "Nl" or on[y])]}
-        co["W"] = pop("W", cwb, 0.0, 1.0, [("Nl", cnw - s["S_nw"]), ("B", -s["S_bw"]), ("F", -s["S_fw"])])
-        co["F"] = pop("F", cfb, v["G_f"], v["L_f"],
-                      [("Nl", cnf - s["S_nf"]), ("B", -s["S_bf"]), ("W", -s["S_wf"])])
-        co["B"] = pop("B", 0.0, v["G_b"], v["L_b"],
-                      [("Nl", cnb - s["S_nb"]), ("F", cfb - s["S_fb"]), ("W", cwb - s["S_wb"])])
+        co["W"] = pop("W", [("Nl", cnw - s["S_nw"]), ("B", -s["S_bw"]), ("F", -s["S_fw"])])
+        co["F"] = pop("F", [("Nl", cnf - s["S_nf"]), ("B", -s["S_bf"]), ("W", -s["S_wf"])])
+        co["B"] = pop("B", [("Nl", cnb - s["S_nb"]), ("F", cfb - s["S_fb"]), ("W", cwb - s["S_wb"])])
         self.co = {k: c for k, c in co.items() if on[k]}
         # W needs no clamp when every coefficient is non-negative.
         nonneg = lambda x: bool(np.all(np.asarray(x) >= 0))
@@ -347,6 +388,84 @@ class SimulationJob:
         if mask is not None:
             forced &= mask
         self._forced = forced
+
+    def _own_terms(self, k: str, win: tuple[int, int, int, int]) -> tuple:
+        """Own-population coefficients of W, F or B on the elements ``win`` = (r0, r1, c0, c1).
+
+        (a, gl, Dd), unpadded: a = 1 − dt·decay + dt·G − cnt·Dd, gl = dt·G/L and the
+        literal diffusion weight Dd = dt·D (thesis §4.3, the logistic growth
+        X·G·(1 − X/L), the loss X·P and D∇²X folded, see docs/model.md). Every
+        operation is elementwise, so a window gives the same bits as the whole grid.
+        """
+        r0, r1, c0, c1 = win
+        D, decay, G, L = (x.window(r0, r1, c0, c1) if isinstance(x, CorrelatedTerm)
+                          else x[r0:r1, c0:c1] if isinstance(x, np.ndarray) else x for x in self._own[k])
+        dt, cnt = self.dt_sub, self._cnt
+        if isinstance(cnt, np.ndarray):
+            cnt = cnt[r0:r1, c0:c1]
+        Dd = None
+        if self._self_a[k] is not None:            # conservative (faces) or no diffusion
+            sa = self._self_a[k]
+            sa = sa[r0:r1, c0:c1] if isinstance(sa, np.ndarray) else sa
+        else:
+            Dd = _f(D * self._scale)
+            sa = 1.0 - Dd * cnt
+        g = self._grows[k]
+        a = _f(sa - decay + (G * dt if g else 0.0))
+        gl = _f(G * dt / L) if g else None
+        return a, gl, Dd
+
+    def _lazy_own_terms(self, k: str) -> tuple:
+        """Padded coefficient arrays of ``k`` whose interiors are computed only where a box
+        is stepped (:meth:`_ensure_coefficients`): a correlated term (thesis §4.4) is
+        drawn where lesions are, not over the whole grid (issue #3, cost follows lesions)."""
+        H, W = self.shape
+        probe = self._own_terms(k, (0, 1, 0, 1))
+        out = []
+        for x, outside in zip(probe, (1.0, 0.0, 0.0)):
+            if isinstance(x, np.ndarray):
+                a = np.empty((H + 2, W + 2), F32)   # pages are touched only where filled
+                self._lazy.setdefault(k, []).append((len(out), a, outside))
+                x = a
+            out.append(x)
+        if self._filled is None:
+            self._filled = np.zeros((-(-H // _FILL), -(-W // _FILL)), bool)
+        return tuple(out)
+
+    def _ensure_coefficients(self, box: tuple[int, int, int, int]) -> None:
+        """Compute the lazy coefficients on ``box`` and the element around it (see
+        :meth:`_lazy_own_terms`); blocks of _FILL² elements, each computed once."""
+        if not self._lazy:
+            return
+        H, W = self.shape
+        r0, r1, c0, c1 = box
+        t0, t1 = max(r0 - 1, 0) // _FILL, -(-min(r1 + 1, H) // _FILL)
+        u0, u1 = max(c0 - 1, 0) // _FILL, -(-min(c1 + 1, W) // _FILL)
+        todo = ~self._filled[t0:t1, u0:u1]
+        if not todo.any():
+            return
+        rows, cols = np.flatnonzero(todo.any(axis=1)), np.flatnonzero(todo.any(axis=0))
+        t0, t1, u0, u1 = t0 + rows[0], t0 + rows[-1] + 1, u0 + cols[0], u0 + cols[-1] + 1
+        win = (t0 * _FILL, min(t1 * _FILL, H), u0 * _FILL, min(u1 * _FILL, W))
+        wr0, wr1, wc0, wc1 = win
+        outside = None if self.mask is None else ~self.mask[wr0:wr1, wc0:wc1]
+        for k, arrays in self._lazy.items():
+            vals = self._own_terms(k, win)
+            for i, a, out in arrays:
+                dst = a[wr0 + 1:wr1 + 1, wc0 + 1:wc1 + 1]
+                dst[...] = vals[i]
+                if outside is not None:
+                    dst[outside] = out
+                # the pad ring next to the window holds ``out`` (as _padded makes it)
+                if wr0 == 0:
+                    a[0, wc0:wc1 + 2] = out
+                if wr1 == H:
+                    a[H + 1, wc0:wc1 + 2] = out
+                if wc0 == 0:
+                    a[wr0:wr1 + 2, 0] = out
+                if wc1 == W:
+                    a[wr0:wr1 + 2, W + 1] = out
+        self._filled[t0:t1, u0:u1] = True
 
     @staticmethod
     def _snap(x, scale):
@@ -536,6 +655,7 @@ class SimulationJob:
             if not self._dense_active:
                 self._sync_patches(drop=True)
                 if self._dense_patch is None:
+                    self._ensure_coefficients((0, H, 0, W))
                     self._dense_patch = _Patch(self, (0, H, 0, W), whole=True)
                 else:
                     self._dense_patch.load()
@@ -545,8 +665,18 @@ class SimulationJob:
                 self._dense_patch.write_back()
                 self._dense_active = False
             if boxes != self._patch_boxes:
-                self._sync_patches(drop=True)
-                self._patches = [_Patch(self, b) for b in boxes]
+                # Boxes are disjoint and their rings healthy, so a box that did not change
+                # keeps its patch (and the state in it); the others go back to the global
+                # arrays before the new boxes load from them.
+                old = {q.box: q for q in self._patches}
+                kept = {b: old.pop(b) for b in boxes if b in old}
+                for q in old.values():
+                    q.write_back()
+                for b in boxes:
+                    if b not in kept:
+                        self._ensure_coefficients(b)
+                        kept[b] = _Patch(self, b)
+                self._patches = [kept[b] for b in boxes]
                 self._patch_boxes = boxes
             patches = self._patches
         self._dense_active = boxes is None

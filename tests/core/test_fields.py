@@ -93,3 +93,31 @@ def test_correlated_field_is_the_same_in_mm_on_any_grid_and_element_scale():
     assert np.allclose(coarse, fine[::2, ::2], atol=1e-4)
     assert not np.allclose(sample_term(m1.G_f, (160, 160), rng(8)), fine, atol=0.05)
     assert np.array_equal(sample_term(m1.G_f, (160, 160), rng(7)), fine)   # deterministic
+
+
+@pytest.mark.parametrize("cell", [1.0, 0.5, 0.3])
+def test_a_window_of_a_correlated_field_has_the_bits_of_the_whole_field(cell):
+    # active-tile stepping draws correlated terms box by box (issue #3): the values there
+    # must be exactly those of the whole field, not merely close
+    from core.fields import CorrelatedNoise, CorrelatedTerm
+
+    noise = CorrelatedNoise((150, 130), 5.0, key=12345, cell=cell)
+    whole = noise.window(0, 150, 0, 130)
+    for r0, r1, c0, c1 in [(0, 150, 0, 130), (37, 101, 5, 77), (140, 150, 120, 130), (0, 1, 0, 1)]:
+        assert np.array_equal(noise.window(r0, r1, c0, c1), whole[r0:r1, c0:c1])
+    assert np.array_equal(noise.window(0, 150, 0, 130, chunk=7), whole)    # band size changes nothing
+    term = CorrelatedTerm(TermSpec.bimodal(0.0, 2e-6, 0.03, 0.4, correlation=3.0), (90, 90), rng(4))
+    assert np.array_equal(term.window(20, 61, 33, 90), term.whole()[20:61, 33:90])
+    assert term.whole().dtype == np.float32
+
+
+def test_correlated_field_has_unit_variance_before_the_normal_cdf():
+    # the kernel is scaled to Σk² = 1 per axis, so the smoothed noise is N(0, 1) and Φ of it U(0, 1)
+    from scipy.special import ndtri
+
+    from core.fields import CorrelatedNoise
+
+    u = CorrelatedNoise((600, 600), 3.0, key=99).window(0, 600, 0, 600)
+    g = ndtri(u)
+    assert g.std() == pytest.approx(1.0, abs=0.04) and abs(g.mean()) < 0.06
+    assert np.mean(u < 0.25) == pytest.approx(0.25, abs=0.03)

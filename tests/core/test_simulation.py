@@ -278,3 +278,28 @@ def test_blocked_in_place_stepping_is_bit_identical_to_one_block(monkeypatch, la
     assert bits_equal(runs["span"], runs["many"]) and bits_equal(runs["stacked"], runs["many"])
     assert bits_equal(runs["full flush"], runs["many"])
     assert runs["many"].W.max() > 0 and runs["many"].B.max() > 0 and (runs["many"].F > 1).sum() > 10
+
+
+@pytest.mark.parametrize("masked", [False, True])
+def test_correlated_terms_are_drawn_only_where_lesions_are_and_give_dense_bits(masked):
+    # D_f and G_f spatially correlated (thesis §4.4 variation, as in the lentigo and melanoma
+    # presets): active-tile stepping computes them box by box, dense stepping on the whole
+    # grid; the results must be the same bits, and a small lesion must not pay for the grid
+    p = ModelParams().with_overrides({**QUIET, "laplacian": "9-point",
+                                      "D_f": {"kind": "uniform", "low": 0.04, "high": 0.12, "correlation": 6.0},
+                                      "G_f": {"kind": "uniform", "low": 0.05, "high": 0.2, "correlation": 3.0},
+                                      "L_f": {"kind": "uniform", "low": 30.0, "high": 300.0, "correlation": 8.0}})
+    shape = (448, 448)
+    mask = None
+    if masked:
+        mask = np.ones(shape, bool)
+        mask[:, 95:98] = False
+    seeds = [Seed("F", 100, 100, 0.001), Seed("F", 330, 340, 0.001), Seed("B", 200, 96, 0.01, 2)]
+    job = SimulationJob(p, shape, 70, seed=3, seeds=seeds, mask=mask, mode="sparse")
+    while not job.advance(1e9):
+        pass
+    s = job.result()
+    d = run(p, shape, 70, seed=3, seeds=seeds, mask=mask, mode="dense")
+    assert fields_equal(s, d)
+    assert (d.F > 1).sum() > 200 and (d.B > 0.01).sum() > 4
+    assert job._filled.mean() < 0.35          # coefficients computed on a third of the grid at most
