@@ -3,7 +3,8 @@
 ``make bench`` runs ``.venv/bin/python benchmarks/bench_addon.py --json out/bench/addon.json``.
 
 Builds the sample character with a 4096² base colour (sample_scenes/build_character.py),
-opens it with the bpy module, registers Pigment from this checkout and times one
+opens it with the bpy module, registers Pigment from this checkout (``load_package`` of
+pigment_addon/batch.py, skipping any installed extension) and times one
 operator call, everything included (reading the mesh and the 4096² pixels, the UV overlap
 check, simulation, colour mapping, padding, writing the PNG and the density EXR, loading
 them and wiring the nodes). Prints and writes the split and the peak memory (ru_maxrss).
@@ -64,6 +65,18 @@ def _split(r: dict, total: float, load: float) -> dict:
     }
 
 
+def _load_checkout():
+    """This checkout registered as the add-on package ``pigment``, by the batch script's loader.
+
+    batch.py is loaded by its path: importing ``pigment_addon`` needs the package loaded first.
+    """
+    spec = importlib.util.spec_from_file_location(
+        "pigment_batch", os.path.join(ROOT, "pigment_addon", "batch.py"))
+    batch = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(batch)
+    return batch.load_package(installed=False)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", default=os.path.join(ROOT, "out", "bench", "addon.json"))
@@ -84,15 +97,7 @@ def main(argv=None) -> int:
     import bpy
 
     bpy.ops.wm.open_mainfile(filepath=blend)
-    spec = importlib.util.spec_from_file_location(
-        "pigment", os.path.join(ROOT, "__init__.py"), submodule_search_locations=[ROOT])
-    pkg = importlib.util.module_from_spec(spec)
-    sys.modules["pigment"] = pkg
-    spec.loader.exec_module(pkg)
-    pkg.register()
-    import atexit
-
-    atexit.register(pkg.unregister)  # bpy 4.2 module crashes at exit with classes registered
+    pkg = _load_checkout()
     simulator = "core (preset lentigo)"
     obj = bpy.data.objects["Character"]
     for o in bpy.context.selected_objects:

@@ -58,19 +58,24 @@ def parse(options: list[str]) -> argparse.Namespace:
     return ap.parse_args(options)
 
 
-def load_package():
-    """The Pigment package: the installed extension, else this checkout as ``pigment``."""
+def load_package(*, installed: bool = True):
+    """The Pigment package: the installed extension, else this checkout as ``pigment``.
+
+    ``installed=False`` skips the installed extension and always loads this checkout
+    (registered, unregistered at exit), as the benchmark needs to time the code it sits in.
+    """
     import bpy  # noqa: F401  (addon_utils needs bpy imported first)
     import addon_utils
 
-    for mod in list(sys.modules.values()):
-        name = getattr(mod, "__name__", "")
-        if name.startswith("bl_ext.") and name.endswith(".pigment") and hasattr(mod, "pigment_addon"):
-            return mod
-    for mod in addon_utils.modules(refresh=False):
-        if mod.__name__.startswith("bl_ext.") and mod.__name__.endswith(".pigment"):
-            addon_utils.enable(mod.__name__, default_set=False)
-            return sys.modules[mod.__name__]
+    if installed:
+        for mod in list(sys.modules.values()):
+            name = getattr(mod, "__name__", "")
+            if name.startswith("bl_ext.") and name.endswith(".pigment") and hasattr(mod, "pigment_addon"):
+                return mod
+        for mod in addon_utils.modules(refresh=False):
+            if mod.__name__.startswith("bl_ext.") and mod.__name__.endswith(".pigment"):
+                addon_utils.enable(mod.__name__, default_set=False)
+                return sys.modules[mod.__name__]
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     if "pigment" in sys.modules:
         return sys.modules["pigment"]
