@@ -190,6 +190,18 @@ def _pixel_corners(tri_uvs: np.ndarray, H: int, W: int) -> tuple[np.ndarray, np.
     return uv[..., 0] * W - 0.5, (1.0 - uv[..., 1]) * H - 0.5
 
 
+def _texel_boxes(xs: np.ndarray, ys: np.ndarray, window: tuple[int, int, int, int]):
+    """Per triangle, the inclusive texel box ``(cmin, cmax, rmin, rmax)`` (int64) of the texel
+    centres its corners span, clipped to the half-open ``window`` (row0, row1, col0, col1);
+    empty boxes come back inverted."""
+    r0, r1, c0, c1 = window
+    cmin = np.maximum(np.ceil(xs.min(1) - 1e-9), c0).astype(np.int64)
+    cmax = np.minimum(np.floor(xs.max(1) + 1e-9), c1 - 1).astype(np.int64)
+    rmin = np.maximum(np.ceil(ys.min(1) - 1e-9), r0).astype(np.int64)
+    rmax = np.minimum(np.floor(ys.max(1) + 1e-9), r1 - 1).astype(np.int64)
+    return cmin, cmax, rmin, rmax
+
+
 def rasterize(mesh: MeshArrays, size, triangles: np.ndarray | None = None,
               window: tuple[int, int, int, int] | None = None, inside_tol: float = 1e-6,
               unique: bool = True, tri_uvs: np.ndarray | None = None,
@@ -231,12 +243,8 @@ def rasterize(mesh: MeshArrays, size, triangles: np.ndarray | None = None,
     uvs = mesh.tri_uvs if tri_uvs is None else np.asarray(tri_uvs, dtype=np.float32)
     tids = (np.arange(mesh.triangles.shape[0]) if triangles is None
             else np.asarray(triangles, dtype=np.int64).ravel())
-    r0, r1, c0, c1 = (0, H, 0, W) if window is None else window
     xs, ys = _pixel_corners(uvs[tids], H, W)
-    cmin = np.maximum(np.ceil(xs.min(1) - 1e-9), c0).astype(np.int64)
-    cmax = np.minimum(np.floor(xs.max(1) + 1e-9), c1 - 1).astype(np.int64)
-    rmin = np.maximum(np.ceil(ys.min(1) - 1e-9), r0).astype(np.int64)
-    rmax = np.minimum(np.floor(ys.max(1) + 1e-9), r1 - 1).astype(np.int64)
+    cmin, cmax, rmin, rmax = _texel_boxes(xs, ys, (0, H, 0, W) if window is None else window)
     if sphere is not None:
         lo_c, hi_c, lo_r, hi_r = _sphere_boxes(mesh.positions_mm[mesh.triangles[tids]], xs, ys,
                                                np.asarray(sphere[0], np.float64), float(sphere[1]))
@@ -414,24 +422,60 @@ def build_texel_map(mesh: MeshArrays, size) -> TexelMap:
                     nrm.reshape(H, W, 3), isl.reshape(H, W), mpt.reshape(H, W))
 
 
-def uv_overlap_fraction(mesh: MeshArrays, resolution: int = 1024) -> float:
-    """Share of covered texels whose centre lies strictly inside two or more triangles."""
+def _overlap_counts(mesh: MeshArrays, resolution: int, budget: int = 1 << 22):
+    """Count, batch of triangles by batch, the triangles whose strict interior holds each texel
+    centre of a ``resolution``² grid.
+
+    Yields ``(counts, rest)`` after each batch: ``counts`` (R², int64) so far and ``rest``, the
+    texel boxes of the triangles not yet counted (an upper bound on the texels they can still
+    cover; 0 after the last batch). A batch holds about ``budget`` candidate texels, so memory
+    stays bounded however many triangles stack on one texel.
+    """
     if not 16 <= int(resolution) <= 8192:
         raise ValueError(f"resolution must be in [16, 8192], got {resolution!r}")
-    s = rasterize(mesh, (resolution, resolution), inside_tol=-1e-5, unique=False, attributes=False)
-    if s.rows.size == 0:
-        return 0.0
-    counts = np.bincount(s.flat, minlength=resolution * resolution)
+    R = int(resolution)
+    xs, ys = _pixel_corners(mesh.tri_uvs, R, R)
+    cmin, cmax, rmin, rmax = _texel_boxes(xs, ys, (0, R, 0, R))
+    boxes = np.maximum(cmax - cmin + 1, 0) * np.maximum(rmax - rmin + 1, 0)
+    csum = np.cumsum(boxes)
+    total = int(csum[-1])
+    ends = np.searchsorted(csum, np.arange(budget, total, budget), side="left") + 1
+    bounds = np.unique(np.concatenate([[0], ends, [boxes.size]]))
+    counts = np.zeros(R * R, np.int64)
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        s = rasterize(mesh, (R, R), triangles=np.arange(a, b), inside_tol=-1e-5, unique=False,
+                      attributes=False)
+        counts += np.bincount(s.flat, minlength=R * R)
+        yield counts, total - int(csum[b - 1])
+
+
+def uv_overlap_fraction(mesh: MeshArrays, resolution: int = 1024) -> float:
+    """Share of covered texels whose centre lies strictly inside two or more triangles."""
+    for counts, _ in _overlap_counts(mesh, resolution):
+        pass
     covered = np.count_nonzero(counts)
-    return float(np.count_nonzero(counts >= 2)) / covered
+    return float(np.count_nonzero(counts >= 2)) / covered if covered else 0.0
 
 
 def uv_islands_overlap(mesh: MeshArrays, resolution: int = 1024, tolerance: float = 1e-4) -> bool:
-    """True when UV islands overlap (stacked/mirrored UVs), so one texel would show two places.
+    """True when UV islands overlap (stacked/mirrored UVs), so one texel would show two places:
+    ``uv_overlap_fraction(mesh, resolution) > tolerance``.
+
+    Stops after the first batch of triangles that makes the answer certain: texels in two
+    triangles only grow, and the covered texels can grow at most by the boxes of the triangles
+    still to count, so ``stacked / (covered + rest) > tolerance`` already implies the final
+    share does. Heavily stacked UVs (every face on one square) end after one batch.
 
     The add-on then builds a fresh atlas with :func:`make_atlas`.
     """
-    return uv_overlap_fraction(mesh, resolution) > tolerance
+    R2 = int(resolution) ** 2
+    for counts, rest in _overlap_counts(mesh, resolution):
+        covered = np.count_nonzero(counts)
+        stacked = np.count_nonzero(counts >= 2)
+        share = stacked / min(covered + rest, R2) if covered else 0.0
+        if rest == 0 or share > tolerance:            # all counted, or certain already
+            return share > tolerance
+    return False                                      # not reached: the last batch has rest 0
 
 
 def make_atlas(mesh: MeshArrays) -> tuple[np.ndarray, np.ndarray]:

@@ -100,6 +100,30 @@ def cylinder(radius_mm: float = 20.0, height_mm: float = 120.0, n_around: int = 
     return MeshArrays(positions_mm=pos, triangles=tris, tri_uvs=tri_uvs)
 
 
+def stacked_sphere(radius_mm: float = 100.0, segments: int = 48, rings: int = 24) -> MeshArrays:
+    """A UV sphere (Blender's layout: two pole fans, quads between) with every face mapped onto
+    the whole 0–1 square: quads as two triangles covering it, pole triangles its lower half.
+    The heaviest UV stacking there is: every texel lies in about ``segments·rings`` triangles."""
+    theta = np.linspace(0.0, np.pi, rings + 1)[1:-1]             # ring polar angles
+    phi = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
+    T, P = np.meshgrid(theta, phi, indexing="ij")                # (rings-1, segments)
+    ring = np.stack([np.sin(T) * np.cos(P), np.sin(T) * np.sin(P), np.cos(T)], -1).reshape(-1, 3)
+    pos = radius_mm * np.concatenate([[[0, 0, 1]], ring, [[0, 0, -1]]])
+    top, bottom = 0, pos.shape[0] - 1
+    idx = 1 + np.arange(ring.shape[0]).reshape(rings - 1, segments)
+    nxt = np.roll(idx, -1, axis=1)
+    a, b, c, d = idx[:-1], nxt[:-1], nxt[1:], idx[1:]
+    quads = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
+                            np.stack([a, c, d], -1).reshape(-1, 3)])
+    caps = np.concatenate([np.stack([np.full(segments, top), nxt[0], idx[0]], -1),
+                           np.stack([np.full(segments, bottom), idx[-1], nxt[-1]], -1)])
+    lower, upper = [[0, 0], [1, 0], [1, 1]], [[0, 0], [1, 1], [0, 1]]
+    n = quads.shape[0] // 2
+    tri_uvs = np.array([lower] * n + [upper] * n + [lower] * caps.shape[0], np.float32)
+    tris = np.concatenate([quads, caps]).astype(np.int32)
+    return MeshArrays(positions_mm=pos, triangles=tris, tri_uvs=tri_uvs)
+
+
 class DiskSimulator:
     """A stand-in simulator for geometry tests: each lesion is a disk of its requested
     diameter, flat-topped (``profile="disk"``: M_d + 600 inside, a 2-element linear rim) or a

@@ -2,9 +2,11 @@
 import numpy as np
 import pytest
 
+import core.surface_texels as surface_texels
 from core.surface_texels import (MeshArrays, build_texel_map, make_atlas, rasterize,
-                                 transfer_base_colour, uv_islands, uv_islands_overlap)
-from tests.core.surface_meshes import cylinder, grid_plane, makehuman_body
+                                 transfer_base_colour, uv_islands, uv_islands_overlap,
+                                 uv_overlap_fraction)
+from tests.core.surface_meshes import cylinder, grid_plane, makehuman_body, stacked_sphere
 
 
 def test_rejects_meshes_the_pipeline_cannot_use():
@@ -71,6 +73,31 @@ def test_islands_and_overlap_detection():
     right = uv[:, :, 0].mean(1) > 0.5
     uv[right, :, 0] -= 0.5
     assert uv_islands_overlap(MeshArrays(plane.positions_mm, plane.triangles, uv))
+
+
+def test_every_face_on_one_square_is_reported_overlapping_after_a_few_triangles(monkeypatch):
+    sphere = stacked_sphere()                         # 2208 triangles, all on the 0–1 square
+    seen = []
+
+    def counting(mesh, size, triangles=None, **kw):
+        seen.append(mesh.triangles.shape[0] if triangles is None else len(triangles))
+        return rasterize(mesh, size, triangles=triangles, **kw)
+
+    monkeypatch.setattr(surface_texels, "rasterize", counting)
+    assert uv_islands_overlap(sphere, resolution=512)
+    assert sum(seen) < sphere.triangles.shape[0] / 20  # stopped once the overlap was certain
+
+
+def test_early_exit_keeps_the_answer_at_the_tolerance():
+    plane = grid_plane(20)
+    uv = plane.tri_uvs.copy()
+    uv[0] = uv[1]                                     # one triangle stacked on its neighbour
+    one = MeshArrays(plane.positions_mm, plane.triangles, uv)
+    share = uv_overlap_fraction(one, 256)
+    assert 0 < share < 0.01
+    assert uv_islands_overlap(one, 256, tolerance=share * 0.99)
+    assert not uv_islands_overlap(one, 256, tolerance=share)
+    assert not uv_islands_overlap(plane, 256, tolerance=0.0)
 
 
 def test_sample_body_uvs_do_not_overlap():
