@@ -18,7 +18,9 @@ How sun exposure is judged (:func:`sun_exposure`) — for a standing human in Bl
   ``max(n·up, n·forward, 0.6·|n·side|)`` for the head (face, scalp, temples, ears; not the
   back of the head) and ``max(n·up, n·forward, n·outward)`` for the arms (backs of hands and
   dorsal forearms, not palms or the inner arm);
-* elsewhere ``elsewhere`` (default 0: skin usually covered by clothes).
+* elsewhere ``elsewhere`` (default 0: skin usually covered by clothes);
+* no weight on the lips and the nail-bearing fingertips (:func:`lips_and_nails`): solar
+  lentigines grow on sun-exposed epidermis, not on the vermilion nor on nail plates.
 """
 from __future__ import annotations
 
@@ -28,7 +30,7 @@ import numpy as np
 
 from .surface_texels import MeshArrays, triangle_areas_mm2, vertex_normals
 
-__all__ = ["SurfaceSites", "sun_exposure", "body_region_of_points", "placement_weights", "eligible_area_mm2",
+__all__ = ["SurfaceSites", "sun_exposure", "lips_and_nails", "body_region_of_points", "placement_weights", "eligible_area_mm2",
            "sample_sites", "sites_from_points", "closest_points_on_triangles"]
 
 
@@ -64,8 +66,15 @@ def _unit(v, name: str) -> np.ndarray:
     return v / n
 
 
+def _frame(up, forward) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    up = _unit(up, "up"); fwd = _unit(forward, "forward")
+    fwd = _unit(fwd - up * (fwd @ up), "forward (not parallel to up)")
+    return up, fwd, np.cross(fwd, up)
+
+
 def sun_exposure(mesh: MeshArrays, up=(0.0, 0.0, 1.0), forward=(0.0, -1.0, 0.0),
-                 elsewhere: float = 0.0, regions: bool = True) -> np.ndarray:
+                 elsewhere: float = 0.0, regions: bool = True,
+                 exclude_lips_nails: bool = True) -> np.ndarray:
     """(V,) sun-exposure weight in [0, 1] for a standing human (see the module docstring).
 
     Parameters
@@ -79,13 +88,13 @@ def sun_exposure(mesh: MeshArrays, up=(0.0, 0.0, 1.0), forward=(0.0, -1.0, 0.0),
         False drops the body-region test and keeps only the orientation weight
         ``max(n·up, n·forward)`` everywhere (for meshes that are not a whole standing body:
         a head, a hand, a bust).
+    exclude_lips_nails : bool
+        With ``regions``, multiply by ``1 − lips_and_nails(mesh)``: no weight on the lips
+        (vermilion and mouth) nor the fingertips that carry the nails (:func:`lips_and_nails`).
     """
     if not 0.0 <= float(elsewhere) <= 1.0:
         raise ValueError(f"elsewhere must be in [0, 1], got {elsewhere!r}")
-    up = _unit(up, "up"); fwd = _unit(forward, "forward")
-    fwd = fwd - up * (fwd @ up)
-    fwd = _unit(fwd, "forward (not parallel to up)")
-    side = np.cross(fwd, up)
+    up, fwd, side = _frame(up, forward)
     p = mesh.positions_mm
     n = vertex_normals(mesh)
     if not regions:
@@ -105,7 +114,128 @@ def sun_exposure(mesh: MeshArrays, up=(0.0, 0.0, 1.0), forward=(0.0, -1.0, 0.0),
     arm_w = np.clip(np.maximum.reduce([nu, nf, outward]), 0.0, 1.0)
     w = head * face_w + arms * arm_w
     rest = np.clip(1.0 - head - arms, 0.0, 1.0)
-    return np.clip(w + rest * float(elsewhere), 0.0, 1.0).astype(np.float32)
+    w = np.clip(w + rest * float(elsewhere), 0.0, 1.0)
+    if exclude_lips_nails:
+        w = w * (1.0 - lips_and_nails(mesh, up, forward))
+    return w.astype(np.float32)
+
+
+def _edges(mesh: MeshArrays) -> np.ndarray:
+    t = mesh.triangles
+    e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
+    return np.unique(e, axis=0)
+
+
+def _graph(p: np.ndarray, e: np.ndarray):
+    from scipy.sparse import coo_matrix
+
+    length = np.maximum(np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1), 1e-9)
+    return coo_matrix((length, (e[:, 0], e[:, 1])), shape=(len(p),) * 2).tocsr()
+
+
+def _fingertips(p: np.ndarray, e: np.ndarray, arm: np.ndarray, proximal: np.ndarray,
+                prominence_mm: float) -> tuple[list[np.ndarray], np.ndarray]:
+    """Finger and thumb ends: the protrusions of the arm region.
+
+    ``g`` is the geodesic (mesh-edge) distance from the arm's proximal cut; along a finger its
+    level sets are cross-sections. A tip is a local maximum of ``g`` whose superlevel region
+    ``g ≥ g_tip − prominence_mm`` holds nothing higher: the end of a protrusion at least
+    ``prominence_mm`` long, which drops knuckle-level maxima and the noise of the edge metric.
+
+    Returns the vertex ids of each such end (that superlevel region) and ``g`` (−1 off the arm).
+    """
+    from scipy.sparse.csgraph import connected_components, dijkstra
+
+    e = e[arm[e[:, 0]] & arm[e[:, 1]]]
+    src = np.flatnonzero(proximal & arm)
+    if e.shape[0] == 0 or src.size == 0:
+        return [], np.full(len(p), -1.0)
+    g = dijkstra(_graph(p, e), directed=False, indices=src, min_only=True)
+    g = np.where(np.isfinite(g) & arm, g, -1.0)
+    nb = np.full(len(p), -1.0)
+    np.maximum.at(nb, e[:, 0], g[e[:, 1]]); np.maximum.at(nb, e[:, 1], g[e[:, 0]])
+    ends = []
+    for v in np.flatnonzero((g >= 0) & (g >= nb)):
+        keep = g >= g[v] - prominence_mm
+        sub = e[keep[e[:, 0]] & keep[e[:, 1]]]
+        _, lab = connected_components(_graph(p, sub), directed=False)
+        end = np.flatnonzero((lab == lab[v]) & keep)
+        if not (g[end] > g[v]).any():
+            ends.append(end)
+    return ends, g
+
+
+def lips_and_nails(mesh: MeshArrays, up=(0.0, 0.0, 1.0), forward=(0.0, -1.0, 0.0)) -> np.ndarray:
+    """(V,) float32 in [0, 1]: 1 on the lips and on the nail-bearing fingertips, 0 elsewhere.
+
+    Solar lentigines grow on sun-exposed epidermis, not on the vermilion of the lips nor on
+    nail plates. Found from the geometry of a standing human (the reading of
+    :func:`sun_exposure`); lengths are given for a 1.67 m body and scale with its height.
+
+    * **Nails**: on the arm region of :func:`sun_exposure` (above mid-height, farther out than
+      52 % of the reach), ``g`` = geodesic distance along mesh edges from the arm's proximal
+      cut; along a finger its level sets are cross-sections. Finger and thumb tips are the
+      ends of its protrusions: local maxima of ``g`` that stand at least 20 mm above any path
+      to a higher vertex (:func:`_fingertips`). The last 14 mm of each finger and thumb
+      (``g ≥ g_tip − 14 mm``) lose their weight, blended back over 14–19 mm: the nail plate
+      and, all around the last phalanx, the pulp (glabrous palmar skin, where solar
+      lentigines do not grow either) — not only the dorsal side, a rule that needs no
+      per-finger dorsal direction.
+    * **Lips**: the mouth is found as the oral pocket: head vertices (height fraction ≥ 0.86)
+      facing backwards (``n·forward < −0.5``) yet within 30 mm of the most forward point of the
+      head (the nose tip), below it and within 40 mm of the head's mid-line. The lip margins
+      are the forward-facing vertices within 5 mm of the pocket; their lateral extent gives the
+      mouth corners (half-width ``a``) and their median height the line where the lips meet.
+      Weight goes on an ellipse around it, ``1.08 a`` wide each side and ``0.5 a`` up /
+      ``0.6 a`` down (the vermilion of the upper / lower lip) for vertices within 45 mm of the
+      nose tip in depth, blended out over 1–1.2 × the ellipse radius. A mesh without a mouth
+      pocket (sealed lips) gets no lip exclusion.
+    """
+    from scipy.spatial import cKDTree
+
+    up, fwd, side = _frame(up, forward)
+    p = mesh.positions_mm
+    out = np.zeros(p.shape[0])
+    if p.shape[0] == 0:
+        return out.astype(np.float32)
+    n = vertex_normals(mesh)
+    z = p @ up
+    height = max(np.ptp(z), 1e-9)
+    s = height / 1666.0                       # lengths below are for the 1.67 m sample body
+    h = (z - z.min()) / height
+    lat = p @ side
+    centre = 0.5 * (lat.min() + lat.max())
+    d = np.abs(lat - centre)
+    upper = h >= 0.45
+    r = d / max(d[upper].max() if upper.any() else d.max(), 1e-9)
+    e = _edges(mesh)
+
+    arm = upper & (r >= 0.52) & (h < 0.86)
+    ends, g = _fingertips(p, e, arm, r < 0.54, 20.0 * s)
+    for end in ends:                          # the last 14 mm of the finger, blended to 19 mm
+        out[end] = np.maximum(out[end], 1.0 - _smoothstep(g[end].max() - g[end], 14.0 * s, 19.0 * s))
+
+    head = h >= 0.86
+    if head.any():
+        depth = p @ fwd
+        nose = np.flatnonzero(head)[np.argmax(depth[head])]
+        hc = 0.5 * (lat[head].min() + lat[head].max())
+        near = head & (depth > depth[nose] - 30.0 * s)
+        pocket = near & (n @ fwd < -0.5) & (z < z[nose]) & (np.abs(lat - hc) < 40.0 * s)
+        front = near & (n @ fwd > 0.3)
+        if pocket.sum() >= 3 and front.any():
+            dist, _ = cKDTree(p[pocket]).query(p[front])
+            margin = np.flatnonzero(front)[dist < 5.0 * s]
+            if margin.size >= 3:
+                mc = 0.5 * (lat[margin].min() + lat[margin].max())
+                a = 0.5 * np.ptp(lat[margin])
+                zm = float(np.median(z[margin]))
+                dz = z - zm
+                b = np.where(dz > 0, 0.5 * a, 0.6 * a)
+                rad = np.sqrt(((lat - mc) / (1.08 * a)) ** 2 + (dz / b) ** 2)
+                lips = (1.0 - _smoothstep(rad, 1.0, 1.2)) * head * (depth > depth[nose] - 45.0 * s)
+                out = np.maximum(out, lips)
+    return out.astype(np.float32)
 
 
 def body_region_of_points(mesh: MeshArrays, points_mm, up=(0.0, 0.0, 1.0),
@@ -133,13 +263,15 @@ def body_region_of_points(mesh: MeshArrays, points_mm, up=(0.0, 0.0, 1.0),
     return [str(r) for r in out]
 
 
-def placement_weights(mesh: MeshArrays, placement: str) -> np.ndarray:
+def placement_weights(mesh: MeshArrays, placement: str, exclude_lips_nails: bool = True) -> np.ndarray:
     """(V,) weights for ``placement`` in {"sun", "weights", "all"}.
 
-    "weights" uses ``mesh.vertex_weights`` (a vertex group); "all" is uniform over the skin.
+    "sun" is :func:`sun_exposure` (without the lips and nails unless ``exclude_lips_nails`` is
+    False); "weights" uses ``mesh.vertex_weights`` (a vertex group); "all" is uniform over the
+    skin.
     """
     if placement == "sun":
-        return sun_exposure(mesh)
+        return sun_exposure(mesh, exclude_lips_nails=exclude_lips_nails)
     if placement == "all":
         return np.ones(mesh.positions_mm.shape[0], np.float32)
     if placement == "weights":
@@ -168,6 +300,10 @@ def sample_sites(mesh: MeshArrays, vertex_w: np.ndarray, count: int, seed: int =
                  min_spacing_mm: float = 0.0, oversample: int = 30) -> SurfaceSites:
     """Draw ``count`` random surface points with density ∝ area × weight.
 
+    The weight is interpolated linearly inside each triangle, so the density vanishes where
+    the weight does: no site where the weight is 0 (an excluded lip or nail, a vertex group's
+    zero), and fewer towards it.
+
     Parameters
     ----------
     mesh : MeshArrays
@@ -195,8 +331,14 @@ def sample_sites(mesh: MeshArrays, vertex_w: np.ndarray, count: int, seed: int =
     n_draw = count * (oversample if min_spacing_mm > 0 else 1)
     cdf = np.cumsum(tw) / total
     tri = np.minimum(np.searchsorted(cdf, rng.random(n_draw), side="right"), len(tw) - 1)
-    r1 = np.sqrt(rng.random(n_draw)); r2 = rng.random(n_draw)
-    bary = np.column_stack([1 - r1, r1 * (1 - r2), r1 * r2])
+    # inside the triangle the density follows the interpolated weight Σ w_k λ_k: pick corner k
+    # with probability w_k / Σ w, then λ ~ Dirichlet(1 + e_k) (uniform λ weighted by λ_k), so
+    # no site lands where the weight is 0 and few land next to a zero-weight corner
+    wc = w[mesh.triangles[tri]]
+    k = (rng.random(n_draw)[:, None] * wc.sum(1, keepdims=True) >= np.cumsum(wc, 1)).sum(1)
+    alpha = 1.0 + (np.arange(3) == np.minimum(k, 2)[:, None])
+    g = rng.standard_gamma(alpha)
+    bary = g / g.sum(1, keepdims=True)
     pts = np.einsum("kc,kcd->kd", bary, mesh.positions_mm[mesh.triangles[tri]])
     if min_spacing_mm > 0 and n_draw:
         keep = []

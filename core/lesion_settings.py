@@ -39,6 +39,9 @@ class LesionSettings:
         Sites in mm for ``placement="points"`` (e.g. the 3-D cursor); snapped to the surface.
     min_spacing_mm : float ≥ 0
         Minimum distance between random sites.
+    exclude_lips_nails : bool
+        With ``placement="sun"``: no lesions on the lips or the nail-bearing fingertips
+        (:func:`core.lesion_placement.lips_and_nails`).
     body_region : str or None
         Region for elements per mm (:func:`core.scale_mapping.elements_per_mm`); ``"auto"``
         judges it per lesion from where it sits on a standing body
@@ -79,6 +82,7 @@ class LesionSettings:
     placement: Literal["sun", "weights", "all", "points"] = "sun"
     points_mm: tuple = ()
     min_spacing_mm: float = 0.0
+    exclude_lips_nails: bool = True
     body_region: str | None = None
     elements_per_mm: float | None = None
     strength: float = 1.0
@@ -109,6 +113,7 @@ class LesionSettings:
              "'sun', 'weights', 'all', 'points'")
         need(math.isfinite(self.min_spacing_mm) and self.min_spacing_mm >= 0, "min_spacing_mm",
              "a number >= 0 (mm)")
+        need(isinstance(self.exclude_lips_nails, (bool, np.bool_)), "exclude_lips_nails", "True or False")
         need(self.elements_per_mm is None or 1.0 <= self.elements_per_mm <= 64.0, "elements_per_mm",
              "None or a number in [1, 64] (thesis 12–16)")
         need(0.0 <= self.strength <= 2.0, "strength", "a number in [0, 2]")

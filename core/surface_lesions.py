@@ -154,7 +154,7 @@ class LesionJob:
             eligible = float("nan")
             count = len(sites)
         else:
-            w = placement_weights(mesh, st.placement)
+            w = placement_weights(mesh, st.placement, exclude_lips_nails=st.exclude_lips_nails)
             eligible = eligible_area_mm2(mesh, w)
             if st.placement == "sun" and eligible < 0.005 * eligible_area_mm2(mesh, np.ones_like(w)):
                 # not a whole standing body (a head, a hand): judge by orientation alone

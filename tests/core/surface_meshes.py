@@ -52,6 +52,28 @@ def makehuman_body(scale: float = 1.0) -> MeshArrays:
     return MeshArrays(positions_mm=p, triangles=tris, tri_uvs=tri_uvs)
 
 
+@lru_cache(maxsize=1)
+def makehuman_joints() -> dict[str, np.ndarray]:
+    """Centres (mm, frame of :func:`makehuman_body`) of the hm08 ``joint-*`` helper cubes.
+
+    MakeHuman places one at each skeleton joint; ``joint-l-finger-N-4`` sits at the tip of
+    finger N (1 = thumb), ~3 mm under the skin, ``-N-3`` at its last knuckle. "l" is the
+    character's left (+X in Blender's frame).
+    """
+    verts, members, group = [], {}, None
+    with open(BASE_OBJ, encoding="utf-8", errors="replace") as fh:
+        for line in fh:
+            if line.startswith("v "):
+                verts.append(line.split()[1:4])
+            elif line.startswith("g "):
+                group = line.split(maxsplit=1)[1].strip()
+            elif line.startswith("f ") and group and group.startswith("joint-"):
+                members.setdefault(group, set()).update(int(c.split("/")[0]) - 1 for c in line.split()[1:])
+    v = np.asarray(verts, dtype=np.float64) * 100.0
+    v = np.stack([v[:, 0], -v[:, 2], v[:, 1]], axis=1)
+    return {name[len("joint-"):]: v[sorted(ids)].mean(axis=0) for name, ids in members.items()}
+
+
 def grid_plane(n: int = 20, size_mm: float = 100.0, two_islands: bool = True,
                scale: float = 1.0) -> MeshArrays:
     """A flat square in the XY plane (normal +Z), n×n quads.

@@ -111,3 +111,99 @@ def test_body_regions_of_points_on_the_sample_body(body):
     knee = p[np.argmin(np.abs(p[:, 2] - (p[:, 2].min() + 0.28 * 1666)))]
     belly = np.array([0.0, -120.0, p[:, 2].min() + 0.6 * 1666])
     assert body_region_of_points(body, [nose, hand, knee, belly]) == ["head", "upper_limb", "lower_limb", "trunk"]
+
+
+# --- lips and nails ----------------------------------------------------------------------
+# Independent of the geometric rule in lesion_placement.lips_and_nails: the nail-bearing
+# fingertips come from MakeHuman's own joint helpers (joint-*-finger-N-4 sits at each tip),
+# the lips from coordinate boxes read off front views of the sample mesh (mouth corners at
+# x = ±25 mm, lips meet at z = 661 mm, upper vermilion up to 672, lower down to 646; looked at
+# in /tmp plots, see docs/surface.md).
+
+def _tip_joints():
+    from tests.core.surface_meshes import makehuman_joints
+    j = makehuman_joints()
+    return np.array([j[f"{s}-finger-{k}-4"] for s in "lr" for k in range(1, 6)])
+
+
+def _landmarks(body):
+    from tests.core.surface_meshes import makehuman_joints
+    p = body.positions_mm
+    n = vertex_normals(body)
+    j = makehuman_joints()
+    x, y, z = p.T
+    tips = np.linalg.norm(p[:, None] - _tip_joints()[None], axis=2).min(axis=1) < 10.0
+    front = n[:, 1] < -0.3
+    lips = front & (y < -150) & (((np.abs(x) <= 12) & (z >= 651) & (z <= 669)) |
+                                 ((np.abs(x) <= 5) & (z >= 647) & (z <= 671)))
+    forehead = (n[:, 1] < -0.7) & (np.abs(x) < 30) & (z > 760) & (z < 800)
+    cheeks = (n[:, 1] < -0.5) & (np.abs(x) > 40) & (np.abs(x) < 60) & (z > 650) & (z < 700)
+    nose_and_chin = (n[:, 1] < -0.5) & (np.abs(x) < 10) & (((z > 685) & (z < 700)) | ((z > 620) & (z < 636)))
+    outward = n[:, 0] * np.sign(x) > 0.5
+    back_of_hands = np.zeros(len(p), bool)
+    fingers = np.zeros(len(p), bool)                  # the finger's first two phalanges
+    for s in "lr":
+        mid = 0.5 * (j[f"{s}-hand-2"] + j[f"{s}-finger-3-1"])
+        back_of_hands |= outward & (np.linalg.norm(p - mid, axis=1) < 30)
+        for k in range(2, 6):
+            mid = 0.5 * (j[f"{s}-finger-{k}-2"] + j[f"{s}-finger-{k}-3"])
+            fingers |= outward & (np.linalg.norm(p - mid, axis=1) < 7)
+    return dict(tips=tips, lips=lips, forehead=forehead, cheeks=cheeks, nose_and_chin=nose_and_chin,
+                back_of_hands=back_of_hands, fingers=fingers)
+
+
+def test_lips_and_fingertips_get_no_sun_weight(body):
+    before = sun_exposure(body, exclude_lips_nails=False)
+    after = sun_exposure(body)
+    m = _landmarks(body)
+    assert m["tips"].sum() >= 40 and m["lips"].sum() >= 30
+    # the sets were sun-exposed before: the exclusion is what zeroes them
+    assert before[m["tips"]].max() > 0.8 and before[m["lips"]].min() > 0.3
+    assert after[m["tips"]].max() == 0.0
+    assert after[m["lips"]].max() == 0.0
+    np.testing.assert_array_equal(placement_weights(body, "sun", exclude_lips_nails=False), before)
+
+
+def test_the_rest_of_face_and_hands_keeps_its_sun_weight(body):
+    before = sun_exposure(body, exclude_lips_nails=False)
+    after = sun_exposure(body)
+    m = _landmarks(body)
+    for name in ("forehead", "cheeks", "nose_and_chin", "back_of_hands", "fingers"):
+        sel = m[name] & (before > 0.2)
+        assert sel.sum() >= 10, name
+        assert (after[sel] > 0.5 * before[sel]).all(), name
+    # only the lips and ten fingertips go: the eligible area drops by a few per cent
+    lost = 1 - eligible_area_mm2(body, after) / eligible_area_mm2(body, before)
+    assert 0.005 < lost < 0.06
+
+
+def test_many_sites_never_land_on_lips_or_nails(body):
+    s = sample_sites(body, sun_exposure(body), 20000, seed=11)
+    m = _landmarks(body)
+    for name in ("tips", "lips"):                     # no site on a triangle of these sets
+        assert not m[name][body.triangles[s.triangles]].all(axis=1).any(), name
+    # nor near them (a triangle's width inside the vertex sets' borders)
+    d_tip = np.linalg.norm(s.points_mm[:, None] - _tip_joints()[None], axis=2).min(axis=1)
+    assert d_tip.min() > 8.0
+    x, y, z = s.points_mm.T
+    assert not ((np.abs(x) <= 10) & (z >= 653) & (z <= 667) & (y < -150)).any()
+    # and where the weight is 0 no site lands: its interpolated weight is > 0 at every site
+    w = sun_exposure(body)
+    corners = body.corners_mm[s.triangles]
+    from core.lesion_placement import closest_points_on_triangles
+    _, bary = closest_points_on_triangles(s.points_mm, corners)
+    assert (np.sum(bary * w[body.triangles[s.triangles]], axis=1) > 0).all()
+
+
+def test_lips_and_nails_scale_with_the_body_and_follow_up_and_forward(body):
+    from core.lesion_placement import lips_and_nails
+    from tests.core.surface_meshes import makehuman_body
+    ex = lips_and_nails(body)
+    assert ex.min() == 0.0 and ex.max() == 1.0
+    assert 0.0 < ((ex > 0) & (ex < 1)).sum() < (ex == 1).sum()          # blended, not cut
+    small = lips_and_nails(makehuman_body(scale=0.7))                    # a child-sized body
+    assert np.mean(np.abs(small - ex)) < 1e-3
+    # the same body lying along +Y, facing +Z: same vertices excluded
+    p = body.positions_mm
+    lying = MeshArrays(np.stack([p[:, 0], p[:, 2], -p[:, 1]], axis=1), body.triangles, body.tri_uvs)
+    np.testing.assert_allclose(lips_and_nails(lying, up=(0, 1, 0), forward=(0, 0, 1)), ex, atol=1e-5)
