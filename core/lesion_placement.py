@@ -226,9 +226,9 @@ def lips_and_nails(mesh: MeshArrays, up=(0.0, 0.0, 1.0), forward=(0.0, -1.0, 0.0
         if pocket.sum() >= 3 and front.any():
             dist, _ = cKDTree(p[pocket]).query(p[front])
             margin = np.flatnonzero(front)[dist < 5.0 * s]
-            if margin.size >= 3:
+            a = 0.5 * np.ptp(lat[margin]) if margin.size else 0.0
+            if margin.size >= 3 and a > 5.0 * s:              # a mouth, not a dimple
                 mc = 0.5 * (lat[margin].min() + lat[margin].max())
-                a = 0.5 * np.ptp(lat[margin])
                 zm = float(np.median(z[margin]))
                 dz = z - zm
                 b = np.where(dz > 0, 0.5 * a, 0.6 * a)

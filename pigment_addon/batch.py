@@ -48,6 +48,8 @@ def parse(options: list[str]) -> argparse.Namespace:
                     metavar=("MIN", "MAX"))
     ap.add_argument("--placement", default="sun", choices=("sun", "weights", "all"))
     ap.add_argument("--vertex-group", default=None)
+    ap.add_argument("--keep-lips-nails", action="store_true",
+                    help="sun placement: also seed lesions on the lips and fingernails")
     ap.add_argument("--steps", type=int, default=None, help="advanced: steps for every lesion")
     ap.add_argument("--strength", type=float, default=1.0)
     ap.add_argument("--stages", type=int, default=0, help="bake N growth stages instead")
@@ -144,6 +146,7 @@ def main(argv: list[str] | None = None) -> int:
                              density_per_100cm2=args.density, seed=args.seed,
                              diameter_mm=tuple(args.diameter_mm), steps=args.steps,
                              placement=args.placement, vertex_group=args.vertex_group,
+                             exclude_lips_nails=not args.keep_lips_nails,
                              strength=args.strength, stages=args.stages, out_dir=out_dir)
     scene = bpy.context.scene
     failed = 0

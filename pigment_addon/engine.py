@@ -27,6 +27,7 @@ class RunOptions:
     diameter_mm: tuple = (3.0, 20.0)
     steps: int | None = None
     placement: str = "sun"             # sun | weights | all | points
+    exclude_lips_nails: bool = True    # sun: no lesions on the lips or the fingernails
     vertex_group: str | None = None
     points_mm: tuple = ()
     body_region: str | None = None
@@ -90,7 +91,8 @@ def settings_for(opts: RunOptions, mesh):
     kw = dict(preset=opts.preset, count=int(opts.count), seed=int(opts.seed),
               density_per_dm2=opts.density_per_100cm2 if opts.density_per_100cm2 > 0 else None,
               diameter_mm=(float(opts.diameter_mm[0]), float(opts.diameter_mm[1])),
-              placement=opts.placement, points_mm=tuple(tuple(map(float, p)) for p in opts.points_mm),
+              placement=opts.placement, exclude_lips_nails=bool(opts.exclude_lips_nails),
+              points_mm=tuple(tuple(map(float, p)) for p in opts.points_mm),
               body_region=opts.body_region, elements_per_mm=opts.elements_per_mm,
               strength=float(opts.strength), steps=opts.steps)
     if opts.irregularity is not None:

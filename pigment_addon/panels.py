@@ -47,7 +47,9 @@ class PIGMENT_PT_simulate(_PigmentPanel, bpy.types.Panel):
         col.prop(p, "diameter_max", text="Max")
         layout.prop(p, "placement")
         obj = context.active_object
-        if p.placement == "WEIGHTS" and obj is not None:
+        if p.placement == "SUN":
+            layout.prop(p, "exclude_lips_nails")
+        elif p.placement == "WEIGHTS" and obj is not None:
             layout.prop_search(p, "vertex_group", obj, "vertex_groups")
         elif p.placement == "POINTS":
             layout.prop(p, "points")

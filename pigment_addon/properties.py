@@ -74,6 +74,9 @@ class PIGMENT_PG_settings(bpy.types.PropertyGroup):
         ("CURSOR", "3D Cursor", "One lesion at the 3D cursor"),
         ("POINTS", "Points", "One lesion at each object of a collection")],
         description="Where lesions are seeded")
+    exclude_lips_nails: BoolProperty(name="Skip Lips and Nails", default=True,
+                                     description="Sun-exposed placement seeds no lesion on the "
+                                                 "lips or the fingertips that carry the nails")
     vertex_group: StringProperty(name="Vertex Group", description="Placement weights")
     points: PointerProperty(name="Points", type=bpy.types.Collection,
                             description="Each object in this collection seeds one lesion")
@@ -110,6 +113,7 @@ def options_from(props, context, stages: int = 0) -> engine.RunOptions:
         count=props.count, density_per_100cm2=props.density if props.use_density else 0.0,
         seed=props.seed, diameter_mm=(props.diameter_min, props.diameter_max),
         steps=props.steps if props.use_steps else None, placement=placement,
+        exclude_lips_nails=props.exclude_lips_nails,
         vertex_group=props.vertex_group or None, points_mm=points,
         body_region=None if region in ("AUTO", "EXPLICIT") else region,
         elements_per_mm=props.elements_per_mm if region == "EXPLICIT" else None,

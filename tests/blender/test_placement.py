@@ -93,3 +93,21 @@ def test_points_placement_without_points_is_refused(scene):
     props.placement = "POINTS"
     with pytest.raises(RuntimeError, match="at least one point"):
         bpy.ops.pigment.simulate_lesions()
+
+
+def test_skip_lips_and_nails_reaches_the_core_settings(addon, scene):
+    """On by default for sun placement; the panel switch and the batch flag turn it off."""
+    import bpy
+
+    props = bpy.context.scene.pigment
+    engine, properties = addon.pigment_addon.engine, addon.pigment_addon.properties
+    props.placement = "SUN"
+    assert props.exclude_lips_nails
+    assert engine.settings_for(properties.options_from(props, bpy.context), None).exclude_lips_nails
+    props.exclude_lips_nails = False
+    st = engine.settings_for(properties.options_from(props, bpy.context), None)
+    assert st.exclude_lips_nails is False and st.placement == "sun"
+    import importlib
+    batch = importlib.import_module(addon.pigment_addon.__name__ + ".batch")
+    assert batch.parse([]).keep_lips_nails is False
+    assert batch.parse(["--keep-lips-nails"]).keep_lips_nails is True
