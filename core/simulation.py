@@ -29,10 +29,15 @@ docs/model.md):
   gives **bit-identical** results to dense stepping (tested).
 * Every few steps, deviations below ``cutoff`` × healthy value are set to exactly
   healthy (in both modes), a minimum viable population.
+* Large boxes (the dense whole grid, large active regions) are stepped on several
+  threads (``threads``), each taking a contiguous group of row blocks; each element
+  gets the same float32 operations, so the result does not depend on the thread
+  count (tested).
 """
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -44,7 +49,7 @@ from .fields import sample_sparse_events, sample_term
 from .params import TERM_NAMES, ModelParams, TermSpec
 from .seeding import Seed, apply_seeds, seed_window
 from .stepping import (BLOCK_FLUSH, F32, FIELDS, FLUSH_EVERY, LIMIT, REACTION_LIMIT, TILE, _f, _nonzero,
-                       _padded, _Patch)
+                       _padded, _Patch, _Workers)
 
 __all__ = ["SimulationResult", "SimulationJob", "Cancelled", "NumericalError", "run",
            "stability_substeps", "TILE"]
@@ -55,6 +60,28 @@ _OWNER = {"E": "M", "P_md": "M", "D_m": "M", "P_nb": "N", "P_nf": "N", "P_nw": "
           "S_fn": "N", "S_wn": "N", "D_n": "N", "P_wb": "W", "S_bw": "W", "S_fw": "W", "S_nw": "W",
           "D_w": "W", "P_fb": "F", "G_f": "F", "L_f": "F", "S_bf": "F", "S_nf": "F", "S_wf": "F",
           "D_f": "F", "G_b": "B", "L_b": "B", "S_fb": "B", "S_nb": "B", "S_wb": "B", "D_b": "B"}
+
+
+MAX_THREADS = 256
+
+
+def _threads_arg(threads: int | None) -> int:
+    """The thread count: ``threads``, or (None) ``PIGMENT_THREADS``, else min(cpu count, 4)."""
+    name = "threads"
+    if threads is None:
+        env = os.environ.get("PIGMENT_THREADS")
+        if env is None or not env.strip():
+            return max(1, min(os.cpu_count() or 1, 4))
+        name = "PIGMENT_THREADS"
+        try:
+            threads = int(env)
+        except ValueError:
+            threads = env
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or \
+            not 1 <= threads <= MAX_THREADS:
+        raise ValueError(f"{name} = {threads!r} must be an integer in [1, {MAX_THREADS}] "
+                         "(or None: PIGMENT_THREADS, else min(cpu count, 4))")
+    return int(threads)
 
 
 class Cancelled(Exception):
@@ -120,7 +147,9 @@ class SimulationJob:
     """A simulation advanced in chunks, for user interfaces (thesis §4.3–4.4).
 
     Same arguments as :func:`run`. Call :meth:`advance` until it returns True,
-    then :meth:`result`. ``progress`` is the fraction of steps done.
+    then :meth:`result`. ``progress`` is the fraction of steps done. The stepping
+    threads are stopped when the job finishes, by :meth:`close` (call it when
+    abandoning a job early), or when the job is garbage collected.
     """
 
     def __init__(self, params: ModelParams, shape: tuple[int, int], steps: int, seed: int = 0,
@@ -128,7 +157,10 @@ class SimulationJob:
                  snapshot_every: int | None = None, *,
                  initial: Mapping[str, np.ndarray] | None = None,
                  mode: Literal["auto", "dense", "sparse"] = "auto",
-                 on_unstable: Literal["substep", "raise"] = "substep") -> None:
+                 on_unstable: Literal["substep", "raise"] = "substep",
+                 threads: int | None = None) -> None:
+        self._workers: _Workers | None = None
+        self.threads = _threads_arg(threads)
         if not isinstance(params, ModelParams):
             raise ValueError(f"params must be a ModelParams, got {type(params).__name__}")
         try:
@@ -536,7 +568,7 @@ class SimulationJob:
             if not self._dense_active:
                 self._sync_patches(drop=True)
                 if self._dense_patch is None:
-                    self._dense_patch = _Patch(self, (0, H, 0, W), whole=True)
+                    self._dense_patch = _Patch(self, (0, H, 0, W), whole=True, threads=self.threads)
                 else:
                     self._dense_patch.load()
             patches = [self._dense_patch]
@@ -546,7 +578,7 @@ class SimulationJob:
                 self._dense_active = False
             if boxes != self._patch_boxes:
                 self._sync_patches(drop=True)
-                self._patches = [_Patch(self, b) for b in boxes]
+                self._patches = [_Patch(self, b, threads=self.threads) for b in boxes]
                 self._patch_boxes = boxes
             patches = self._patches
         self._dense_active = boxes is None
@@ -643,7 +675,21 @@ class SimulationJob:
             if time.perf_counter() - t0 >= max_seconds:
                 break
         self._elapsed += time.perf_counter() - t0
+        if self.done:
+            self.close()
         return self.done
+
+    def _pool(self) -> _Workers:
+        """The job's ``threads − 1`` stepping threads (the caller is the other one), started lazily."""
+        if self._workers is None:
+            self._workers = _Workers(self.threads - 1)
+        return self._workers
+
+    def close(self) -> None:
+        """Stop the stepping threads (the state and :meth:`result` stay available)."""
+        if self._workers is not None:
+            self._workers.close()
+            self._workers = None
 
     def _apply_seeds_to_deviations(self) -> None:
         """apply_seeds on the healthy state, written straight into the deviation arrays."""
@@ -690,7 +736,7 @@ def run(params: ModelParams, shape: tuple[int, int], steps: int, seed: int = 0,
         initial: Mapping[str, np.ndarray] | None = None,
         mode: Literal["auto", "dense", "sparse"] = "auto",
         on_unstable: Literal["substep", "raise"] = "substep",
-        chunk_seconds: float = 0.05) -> SimulationResult:
+        chunk_seconds: float = 0.05, threads: int | None = None) -> SimulationResult:
     """Simulate the thesis' model (§4.3) on an (H, W) grid for ``steps`` steps.
 
     Parameters
@@ -720,19 +766,26 @@ def run(params: ModelParams, shape: tuple[int, int], steps: int, seed: int = 0,
         Active-tile stepping (auto/sparse) or every element (dense); same result.
     on_unstable : {"substep", "raise"}
         What to do when max(D)·dt exceeds the explicit-Euler limit.
+    threads : int, optional
+        Threads that step large boxes (row blocks in parallel, same result for any
+        count); None: the ``PIGMENT_THREADS`` environment variable, else
+        min(cpu count, 4).
 
     Returns
     -------
     SimulationResult
     """
     job = SimulationJob(params, shape, steps, seed, seeds, mask, snapshot_every,
-                        initial=initial, mode=mode, on_unstable=on_unstable)
-    while True:
-        if cancel is not None and cancel():
-            raise Cancelled(f"simulation cancelled at step {job.step_index} of {job.steps}")
-        finished = job.advance(chunk_seconds)
-        if progress is not None:
-            progress(job.progress)
-        if finished:
-            break
+                        initial=initial, mode=mode, on_unstable=on_unstable, threads=threads)
+    try:
+        while True:
+            if cancel is not None and cancel():
+                raise Cancelled(f"simulation cancelled at step {job.step_index} of {job.steps}")
+            finished = job.advance(chunk_seconds)
+            if progress is not None:
+                progress(job.progress)
+            if finished:
+                break
+    finally:
+        job.close()
     return job.result()

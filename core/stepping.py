@@ -6,20 +6,30 @@ pre-compiled ufunc calls, and advances it by sub-steps. :class:`core.simulation.
 decides which boxes to step and when; this module only does the arithmetic, in the order that
 keeps every path bit-identical (see the module docstring of :mod:`core.simulation` and
 docs/model.md).
+
+Large boxes can be stepped on several threads (:class:`_Workers`): their row blocks are
+split into contiguous groups, one per thread, each with its own scratch buffers. NumPy's
+ufuncs release the GIL in their inner loops, so the groups run in parallel; every element
+still gets the same float32 operations, so the bits do not depend on the thread count.
 """
 from __future__ import annotations
 
 import math
+import queue
+import threading
+import weakref
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
-__all__ = ["TILE", "FLUSH_EVERY", "SMALL_PATCH", "BLOCK_ELEMENTS", "ALIGN", "BLOCK_FLUSH", "LIMIT",
-           "REACTION_LIMIT", "FIELDS", "F32"]
+__all__ = ["TILE", "FLUSH_EVERY", "SMALL_PATCH", "BLOCK_ELEMENTS", "THREAD_ELEMENTS", "ALIGN", "BLOCK_FLUSH",
+           "LIMIT", "REACTION_LIMIT", "FIELDS", "F32"]
 
 TILE = 8             # tile edge for active-region stepping (elements)
 FLUSH_EVERY = 4      # sub-steps between cutoff flushes / active-set updates (< TILE)
 SMALL_PATCH = 1 << 16      # elements (all fields) below which coefficients are materialised
 BLOCK_ELEMENTS = 1 << 17   # elements (all fields) per row block of one ufunc call
+THREAD_ELEMENTS = 1 << 18  # elements (all fields) below which a box is stepped by one thread
 ALIGN = 16           # float32 elements per 64 bytes
 BLOCK_FLUSH = True   # cutoff flush block by block in the last sub-step (False: one pass after it)
 LIMIT = {"5-point": 0.25, "9-point": 0.375}  # max D·dt/h² of explicit Euler
@@ -63,6 +73,89 @@ def _padded(x, mask, outside, shape):
     return a
 
 
+def _work(todo: queue.SimpleQueue, done: queue.SimpleQueue) -> None:
+    """Body of a worker thread: run (fn, item) tasks until the ``None`` sentinel."""
+    while True:
+        task = todo.get()
+        if task is None:
+            return
+        try:
+            task[0](task[1])
+            done.put(None)
+        except BaseException as e:   # handed to the caller, which re-raises it
+            done.put(e)
+        del task                     # no reference to the patch between tasks (garbage collection)
+
+
+def _stop(todos: list, threads: list) -> None:
+    for q in todos:
+        q.put(None)
+    for t in threads:
+        if t is not threading.current_thread():
+            t.join()
+
+
+class _Workers:
+    """A persistent pool of ``n`` daemon threads that run a patch's groups of row blocks.
+
+    :meth:`run` gives one item to each worker and runs the first item in the calling
+    thread, then waits for all of them; the first exception raised by any of them is
+    re-raised in the caller once every item has finished (so no worker still writes
+    the state). :meth:`close` (also run when the pool is garbage collected) stops and
+    joins the threads.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self._todo = [queue.SimpleQueue() for _ in range(n)]
+        self._done: queue.SimpleQueue = queue.SimpleQueue()
+        self._threads = [threading.Thread(target=_work, args=(q, self._done), daemon=True,
+                                          name=f"pigment-step-{i + 1}") for i, q in enumerate(self._todo)]
+        for t in self._threads:
+            t.start()
+        self._finalizer = weakref.finalize(self, _stop, self._todo, self._threads)
+
+    def run(self, fn: Callable[[object], None], items: Sequence) -> None:
+        """``fn(item)`` for every item, items[1:] on the workers and items[0] here."""
+        if len(items) - 1 > self.n or not self._finalizer.alive:
+            raise RuntimeError(f"{len(items)} items for a pool of {self.n} workers"
+                               f"{'' if self._finalizer.alive else ' (closed)'}")
+        for q, item in zip(self._todo, items[1:]):
+            q.put((fn, item))
+        err = None
+        try:
+            fn(items[0])
+        except BaseException as e:
+            err = e
+        for _ in range(len(items) - 1):
+            e = self._done.get()
+            if err is None:
+                err = e
+        if err is not None:
+            raise err
+
+    def close(self) -> None:
+        """Stop and join the worker threads (idempotent)."""
+        self._finalizer()
+
+
+class _Scratch:
+    """The buffers a row block writes besides its own rows of the new state (one per thread)."""
+
+    def __init__(self, K: int, n: int, ns: int, span: bool, L: int, inplace: bool, halo_len: int) -> None:
+        if span:
+            self.tmpflat = _aligned(K * L)
+            self.tmp = self.tmpflat.reshape(K, L)[:, :n]
+        else:
+            self.tmp = _aligned(K * ns).reshape(K, ns)[:, :n]
+        self.tmp2 = _aligned(n)
+        self.nl = _aligned(n)
+        self.fl_keep = np.empty((K, n), bool)
+        if inplace:
+            self.dloc = _aligned(K * ns).reshape(K, ns)
+            self.halo = [_aligned(K * (halo_len + ALIGN)).reshape(K, -1)[:, :halo_len + 2] for _ in range(2)]
+
+
 class _Patch:
     """A rectangular box of the grid stepped as its own padded domain (thesis §4.3 update).
 
@@ -74,10 +167,16 @@ class _Patch:
     paid once, not once per field and row. The ring around a box is healthy skin
     (deviation 0) and is kept at 0; the whole-grid patch refreshes it
     periodically instead. The update is compiled into a flat list of ufunc calls.
+
+    ``threads``: with more than one, a box of at least ``THREAD_ELEMENTS`` elements and
+    at least two row blocks per thread is stepped by ``min(threads, blocks // 2)``
+    threads (the job's :class:`_Workers`), each running a contiguous group of blocks
+    with its own scratch (:class:`_Scratch`). Such a box is double-buffered, so that
+    blocks only read the old state and write disjoint rows of the new one.
     """
 
     def __init__(self, job: "SimulationJob", box: tuple[int, int, int, int],
-                 whole: bool = False) -> None:
+                 whole: bool = False, threads: int = 1) -> None:
         self.job, self.box, self.whole = job, box, whole
         r0, r1, c0, c1 = box
         h, w = r1 - r0, c1 - c0
@@ -99,18 +198,23 @@ class _Patch:
         n = min(h, rows) * W2
         ns = -(-n // ALIGN) * ALIGN          # scratch row stride
         self.p = -(-W2 // ALIGN) * ALIGN     # first-row split point (≤ n when blocks > 1)
+        # Threads: contiguous groups of blocks, as even as possible (see the class docstring).
+        nb = len(self.blocks)
+        t = min(threads, nb // 2) if K * h * W2 >= THREAD_ELEMENTS else 1
+        self.threads = max(t, 1)
+        cut = [g * nb // self.threads for g in range(self.threads + 1)]
+        self.groups = [range(cut[g], cut[g + 1]) for g in range(self.threads)]
+        self.group_of = [g for g, r in enumerate(self.groups) for _ in r]
         # In-place stepping (more than one row block): each block is computed into a
         # block-sized scratch that stays in cache and its last operation writes the
         # result straight back into the one state buffer. The old last row of a block is
         # kept (``halo``) for the next block's upward neighbours. No second whole-grid
         # buffer is streamed through memory (~10 % less time at 1024², measured); the
         # same float32 operations on every element, so the same bits.
-        self.inplace = len(self.blocks) > 1
+        self.inplace = nb > 1 and self.threads == 1
         if self.inplace:
             f = _aligned(K * L + 2, 1 + W2, zero=True)
             self.flat = [f, f]
-            self.dloc = _aligned(K * ns).reshape(K, ns)
-            self.halo = [_aligned(K * (self.p + ALIGN)).reshape(K, -1)[:, :self.p + 2] for _ in range(2)]
         else:
             self.flat = [_aligned(K * L + 2, 1 + W2, zero=True), _aligned(K * L + 2, 1 + W2, zero=True)]
         self.bufs = [{k: f[1 + i * L:1 + i * L + Lf].reshape(h + 2, W2) for i, k in enumerate(self.keys)}
@@ -125,13 +229,7 @@ class _Patch:
         # row of its last field, the pad rows in between included (their results are
         # discarded), so that each stacked call takes NumPy's fast 1-D path.
         self.span = self.small and len(self.blocks) == 1
-        if self.span:
-            self.tmpflat = _aligned(K * L)
-            self.tmp = self.tmpflat.reshape(K, L)[:, :n]
-        else:
-            self.tmp = _aligned(K * ns).reshape(K, ns)[:, :n]
-        self.tmp2 = _aligned(n)
-        self.nl = _aligned(n)
+        self.scratch = [_Scratch(K, n, ns, self.span, L, self.inplace, self.p) for _ in self.groups]
         self.thr = None     # flush thresholds, built on first use
         st = np.lib.stride_tricks.as_strided
         # both pad columns of every row of every field, as one (K, h + 1, 2) view
@@ -146,11 +244,10 @@ class _Patch:
             ops = [self._compile(0, b, i) for i, b in enumerate(self.blocks)]
             self.ops = [ops, ops]
         else:
-            self.ops = [[self._compile(p, b) for b in self.blocks] for p in (0, 1)]
+            self.ops = [[self._compile(p, b, i) for i, b in enumerate(self.blocks)] for p in (0, 1)]
         # Cutoff flush of the interval's last sub-step, block by block while the block
         # is in cache (see SimulationJob._flush): |x| (scratch), per-field maxima (NaN/inf
         # check), at-or-above-threshold mask, zeroing, and "some field above" per element.
-        self.fl_keep = np.empty((K, n), bool)
         self.fl_any = np.zeros((h + 2) * W2, bool)
         self.fl_sums = np.empty((len(self.blocks), K), F32)
         self.fl_thr = job._thresholds(self.keys)
@@ -197,7 +294,8 @@ class _Patch:
         n = e - s
         out = self.flat[parity] if self.inplace else self.flat[1 - parity]
         seg = np.lib.stride_tricks.as_strided(out[1 + s:], shape=(K, n), strides=(4 * L, 4), writeable=True)
-        a, keep = self.tmp[:, :n], self.fl_keep[:, :n]
+        sc = self.scratch[self.group_of[index]]
+        a, keep = sc.tmp[:, :n], sc.fl_keep[:, :n]
         ops = [(np.absolute, (seg, a)), (np.maximum.reduce, (a, 1, None, self.fl_sums[index]))]
         ops += [(np.greater_equal, (a[i], self.fl_thr[i], keep[i])) for i in range(K)]
         # x·keep + 0 is x where kept (|x| ≥ threshold > 0) and +0 elsewhere: exactly the
@@ -286,13 +384,16 @@ class _Patch:
         self.c_runs = [(i0, i1, np.array([self.job._lower[k] for k in self.keys[i0:i1]], F32).reshape(-1, 1))
                        for i0, i1 in self._runs(lambda k: cl[k])]
 
-    def _compile(self, parity: int, block: tuple[int, int], index: int = 0) -> list:
-        """The update of one row block as a list of (ufunc, a, b, out) calls.
+    def _compile(self, parity: int, block: tuple[int, int], index: int) -> list:
+        """The update of one row block (number ``index``) as a list of (ufunc, a, b, out) calls.
 
-        In-place patches (``self.inplace``) compute the block into the scratch
-        ``dloc`` and end with the writes back into the state (:meth:`_write_back_ops`).
+        The block writes its own rows of the new state and the scratch of its group
+        (``self.scratch``) only. In-place patches (``self.inplace``) compute the block into
+        the scratch ``dloc`` and end with the writes back into the state
+        (:meth:`_write_back_ops`).
         """
         W2, L = self.W2, self.L
+        sc = self.scratch[self.group_of[index]]
         i0, i1 = block
         s, e = (1 + i0) * W2, (1 + i1) * W2
         n = e - s
@@ -310,7 +411,7 @@ class _Patch:
 
         cs = lambda x: x[..., s - W2:e - W2] if isinstance(x, np.ndarray) and not self.span else x
         if self.inplace:
-            D = self.dloc
+            D = sc.dloc
             Vd = lambda r0, r1: D[r0:r1, :n]
             oned = lambda k: D[self.keys.index(k), :n]
         else:
@@ -319,7 +420,7 @@ class _Patch:
         # Row i0 − 1 already holds the previous block's new values: the upward
         # neighbours of the block's first row come from the saved old row instead.
         split = self.inplace and i0 > 0
-        hp = self.halo[(index - 1) % 2] if split else None
+        hp = sc.halo[(index - 1) % 2] if split else None
         P = min(self.p, n)   # the saved row reaches P ≥ W2 elements (aligned split), see __init__
 
         def rowwise(f, A, c, O, r0, r1):
@@ -330,9 +431,9 @@ class _Patch:
                     ops.append((f, A[i], float(c[i, 0]), O[i]))
             else:
                 ops.append((f, A, cs(c), O))
-        t, u, nl = self.tmp[:, :n], self.tmp2[:n], self.nl[:n]
+        t, u, nl = sc.tmp[:, :n], sc.tmp2[:n], sc.nl[:n]
         if self.span:
-            T = lambda r0, r1: self.tmpflat[r0 * L + s - W2:(r1 - 1) * L + e - W2]
+            T = lambda r0, r1: sc.tmpflat[r0 * L + s - W2:(r1 - 1) * L + e - W2]
         else:
             T = lambda r0, r1: t[r0:r1]
         K = self.K
@@ -340,7 +441,7 @@ class _Patch:
         add, mul, sub, mx = np.add, np.multiply, np.subtract, np.maximum
         if self.inplace and i1 < self.h:             # keep the old last row (x·1 is exact)
             ops.append((mul, st(src[e - W2:], shape=(K, P + 2), strides=(4 * L, 4), writeable=True),
-                        1.0, self.halo[index % 2]))
+                        1.0, sc.halo[index % 2]))
         if self.job._need_nl:
             if "N" in self.keys:
                 ops.append((add, one(src, "N"), F32(self.job.params.N0), nl))
@@ -435,17 +536,17 @@ class _Patch:
                 for i in range(r1 - r0):
                     ops.append((mx, O[i], self._const(lo[i, 0], n), O[i]))
         if self.inplace:
-            ops = self._write_back_ops(ops, src, s, e)
+            ops = self._write_back_ops(ops, src, s, e, sc.dloc)
         return ops
 
-    def _write_back_ops(self, ops: list, src: np.ndarray, s: int, e: int) -> list:
+    def _write_back_ops(self, ops: list, src: np.ndarray, s: int, e: int, D: np.ndarray) -> list:
         """Redirect the last write of each field's block into the state buffer.
 
         A block's last operation on a field (the clamp, or the last addition of an
         unclamped field) writes the state directly when no later operation reads that
         field of the state; otherwise an exact copy (x·1) is appended.
         """
-        L, D, n = self.L, self.dloc, e - s
+        L, n = self.L, e - s
         st = np.lib.stride_tricks.as_strided
         base = D.__array_interface__["data"][0]
 
@@ -507,6 +608,8 @@ class _Patch:
         computed (the interval's last sub-step). Mutation events come after the
         update and before the flush: their elements keep their unflushed values
         across the block flush, get the events, and are flushed afterwards.
+        The pad refresh, the event plan, the events and the ring stay in the calling
+        thread; the blocks (with their flush) run on ``self.threads`` threads.
         """
         job = self.job
         cur, nxt = self.bufs[self.parity], self.bufs[1 - self.parity]
@@ -519,15 +622,26 @@ class _Patch:
                 X[:, -1] = X[:, 1]
         # the old values the mutations take from, read before an in-place update
         plan = job._event_plan(self, cur, events) if events else None
-        if flush:
-            sites = self._event_sites(plan) if plan else None
-            for ops, fops, block in zip(self.ops[self.parity], self.fops[self.parity], self.blocks):
-                for f, a, b, o in ops:
+        sites = self._event_sites(plan) if flush and plan else None
+        ops, fops = self.ops[self.parity], self.fops[self.parity] if flush else None
+
+        def run_group(g: int) -> None:
+            """The blocks of group g; each writes its own rows, its own fl_sums row, its
+            own fl_any range and raw range (sites are sorted), and the group's scratch."""
+            for i in self.groups[g]:
+                for f, a, b, o in ops[i]:
                     f(a, b, o)
-                if sites is not None:
-                    self._keep_raw(nxt, sites, block)
-                for f, args in fops:
-                    f(*args)
+                if fops is not None:
+                    if sites is not None:
+                        self._keep_raw(nxt, sites, self.blocks[i])
+                    for f, args in fops[i]:
+                        f(*args)
+
+        if self.threads > 1:
+            job._pool().run(run_group, range(self.threads))
+        else:
+            run_group(0)
+        if flush:
             self.flushed = True
             if plan:
                 idx, raw = sites
@@ -535,12 +649,8 @@ class _Patch:
                     nxt[k].reshape(-1)[idx] = v
                 job._apply_events(plan, nxt)
                 self._flush_sites(nxt, idx)
-        else:
-            for ops in self.ops[self.parity]:
-                for f, a, b, o in ops:
-                    f(a, b, o)
-            if plan:
-                job._apply_events(plan, nxt)
+        elif plan:
+            job._apply_events(plan, nxt)
         if not periodic_whole:
             self.ring[1 - self.parity][...] = 0.0   # the ring stays healthy (deviation 0)
             if self.span:

@@ -1,0 +1,208 @@
+"""Threaded stepping (row-block groups on several threads, thesis §4.3 update): same bits, no leaks."""
+import gc
+import threading
+
+import numpy as np
+import pytest
+
+import core.simulation as sim
+import core.stepping as stepping
+from core.params import ModelParams
+from core.seeding import Seed, healthy_state
+from core.simulation import Cancelled, SimulationJob, run
+
+MUTATING = {"P_nb.one_in": 300, "P_nf.one_in": 600, "P_nw": 0.01, "P_fb": 0.002, "S_nw": 0.01, "S_wf": 0.01,
+            "D_f": {"kind": "uniform", "low": 0.0, "high": 0.1},
+            "D_b": {"kind": "bimodal", "low": 0.0, "high": 2e-6, "high2": 0.08},
+            "G_f": {"kind": "uniform", "low": 0.05, "high": 0.3}}
+
+
+def bits_equal(a, b):
+    return all(np.array_equal(getattr(a, k).view(np.uint32), getattr(b, k).view(np.uint32)) for k in "MNWFB")
+
+
+def random_state(shape, rng):
+    init = healthy_state(shape)
+    for k, scale in (("F", 5.0), ("B", 3.0), ("W", 2.0)):
+        init[k] = (rng.random(shape) * scale * (rng.random(shape) < 0.3)).astype(np.float32)
+    init["M"] = np.clip(60 + rng.normal(0, 5, shape), 0, None).astype(np.float32)
+    init["N"] = np.clip(10 + rng.normal(0, 2, shape), 0, None).astype(np.float32)
+    return init
+
+
+@pytest.fixture
+def small_blocks(monkeypatch):
+    """Many small row blocks, and threading from the first element on."""
+    monkeypatch.setattr(stepping, "BLOCK_ELEMENTS", 1500)
+    monkeypatch.setattr(stepping, "THREAD_ELEMENTS", 0)
+
+
+@pytest.mark.parametrize("form", ["literal", "conservative"])
+@pytest.mark.parametrize("lap", ["5-point", "9-point"])
+@pytest.mark.parametrize("masked, shape", [(False, (75, 62)), (True, (75, 62)), (False, (130, 61)),
+                                           (True, (130, 61))])
+def test_threaded_dense_stepping_is_bit_identical_to_one_thread(small_blocks, lap, form, masked, shape):
+    # every population on random fields, stochastic mutations every step, W, periodic
+    # wrap (unmasked) or a mask; padded widths 64 (aligned rows) and 63
+    p = ModelParams().with_overrides({**MUTATING, "laplacian": lap, "diffusion_form": form})
+    rng = np.random.default_rng(11)
+    init = random_state(shape, rng)
+    mask = None
+    if masked:
+        mask = rng.random(shape) < 0.9
+        mask[:, 30:32] = False
+    runs = {}
+    for threads in (1, 2, 3):
+        job = SimulationJob(p, shape, 23, seed=2, initial=init, mask=mask, mode="dense", threads=threads)
+        job.advance(0.0)
+        patch = job._dense_patch
+        assert patch.threads == threads and len(patch.groups) == threads
+        assert patch.inplace == (threads == 1)           # threaded boxes are double-buffered
+        assert all(len(g) >= 2 for g in patch.groups) and len(patch.blocks) >= 6
+        job.advance(1e9)
+        runs[threads] = job.result()
+    assert bits_equal(runs[1], runs[2]) and bits_equal(runs[1], runs[3])
+    r = runs[1]
+    assert r.W.max() > 0 and r.B.max() > 0 and (r.F > 1).sum() > 10
+
+
+def test_threads_follow_the_block_count(small_blocks):
+    # at least two blocks per thread; a box below THREAD_ELEMENTS stays on one thread
+    p = ModelParams().with_overrides({"P_nb": 0.0, "P_nf": 0.0})
+    seeds = [Seed("F", 30, 30, 0.01)]
+    job = SimulationJob(p, (60, 62), 4, seeds=seeds, mode="dense", threads=64)
+    job.advance(0.0)
+    patch = job._dense_patch
+    assert patch.threads == len(patch.blocks) // 2 > 1
+    assert sorted(i for g in patch.groups for i in g) == list(range(len(patch.blocks)))
+    job.close()
+    stepping.THREAD_ELEMENTS = 1 << 30   # (restored by monkeypatch)
+    job = SimulationJob(p, (60, 62), 4, seeds=seeds, mode="dense", threads=4)
+    job.advance(0.0)
+    assert job._dense_patch.threads == 1 and job._dense_patch.inplace
+    job.close()
+
+
+def test_threaded_sparse_stepping_equals_one_thread_dense(small_blocks, monkeypatch):
+    used = []
+
+    class Recording(stepping._Patch):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            used.append((self.whole, self.threads))
+
+    monkeypatch.setattr(sim, "_Patch", Recording)
+    p = ModelParams().with_overrides({"P_nb": 0.0, "P_nf": 0.0,
+                                      "D_f": {"kind": "bimodal", "low": 0.0, "high": 2e-6, "high2": 2e-4}})
+    seeds = [Seed("F", 50, 50, 0.01, 6), Seed("F", 140, 60, 0.01, 6), Seed("B", 100, 150, 0.05, 6)]
+    mask = np.ones((200, 190), bool)
+    mask[90:110, :20] = False
+    s = run(p, (200, 190), 80, seed=4, seeds=seeds, mask=mask, mode="sparse", threads=2)
+    assert any(not whole and t == 2 for whole, t in used)       # some active box was threaded
+    used.clear()
+    d = run(p, (200, 190), 80, seed=4, seeds=seeds, mask=mask, mode="dense", threads=1)
+    assert used == [(True, 1)]
+    assert bits_equal(s, d) and s.stats["element_steps"] < d.stats["element_steps"]
+    assert (d.F > 0.5).sum() > 50
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, "2", True, 10 ** 6])
+def test_bad_thread_counts_are_refused(bad):
+    p = ModelParams()
+    with pytest.raises(ValueError, match=r"threads = .* must be an integer in \[1, 256\]"):
+        SimulationJob(p, (10, 10), 1, threads=bad)
+    with pytest.raises(ValueError, match=r"threads = .* must be an integer in \[1, 256\]"):
+        run(p, (10, 10), 1, threads=bad)
+
+
+def test_automatic_thread_count(monkeypatch):
+    p = ModelParams()
+    monkeypatch.delenv("PIGMENT_THREADS", raising=False)
+    assert SimulationJob(p, (10, 10), 1).threads == max(1, min(__import__("os").cpu_count() or 1, 4))
+    monkeypatch.setenv("PIGMENT_THREADS", "3")
+    assert SimulationJob(p, (10, 10), 1).threads == 3
+    assert SimulationJob(p, (10, 10), 1, threads=2).threads == 2     # the argument wins
+    for bad in ("0", "two", "1.5"):
+        monkeypatch.setenv("PIGMENT_THREADS", bad)
+        with pytest.raises(ValueError, match=r"PIGMENT_THREADS = .* must be an integer in \[1, 256\]"):
+            SimulationJob(p, (10, 10), 1)
+
+
+def live_threads():
+    return threading.active_count()
+
+
+def test_no_thread_is_left_running(small_blocks):
+    p = ModelParams().with_overrides({"P_nb": 0.0, "P_nf": 0.0})
+    seeds = [Seed("F", 40, 40, 0.01, 4)]
+    before = live_threads()
+    during = []
+    r = run(p, (80, 62), 30, seeds=seeds, mode="dense", threads=3, chunk_seconds=0.0,
+            progress=lambda f: during.append(live_threads()))
+    assert max(during) == before + 2 and live_threads() == before
+    assert r.steps == 30
+    # cancelled
+    calls = []
+
+    def cancel():
+        calls.append(1)
+        return len(calls) > 2
+
+    with pytest.raises(Cancelled):
+        run(p, (80, 62), 1000, seeds=seeds, mode="dense", threads=3, chunk_seconds=0.0, cancel=cancel)
+    assert live_threads() == before
+    # a job finishing by advance(), and one abandoned (garbage collected)
+    job = SimulationJob(p, (80, 62), 8, seeds=seeds, mode="dense", threads=2)
+    job.advance(0.0)
+    assert live_threads() == before + 1
+    assert job.advance(1e9) and live_threads() == before
+    job = SimulationJob(p, (80, 62), 800, seeds=seeds, mode="dense", threads=2)
+    job.advance(0.0)
+    assert live_threads() == before + 1
+    del job
+    gc.collect()
+    assert live_threads() == before
+
+
+def test_an_exception_in_a_worker_reaches_the_caller(small_blocks):
+    p = ModelParams().with_overrides({"P_nb": 0.0, "P_nf": 0.0})
+    seeds = [Seed("F", 40, 40, 0.01, 4)]
+    before = live_threads()
+    job = SimulationJob(p, (80, 62), 40, seeds=seeds, mode="dense", threads=2)
+    job.advance(0.0)
+    patch = job._dense_patch
+    ran = []
+
+    def boom(a, b, o):
+        ran.append(threading.current_thread() is threading.main_thread())
+        raise ArithmeticError("in a worker")
+
+    last = patch.groups[-1][-1]          # the last group runs on a worker thread
+    for parity in (0, 1):
+        patch.ops[parity][last] = [(boom, None, None, None)]
+    with pytest.raises(ArithmeticError, match="in a worker"):
+        job.advance(1e9)
+    assert ran == [False]
+    job.close()
+    assert live_threads() == before
+
+
+def test_worker_pool_runs_every_item_and_reraises():
+    pool = stepping._Workers(3)
+    out = [0] * 4
+
+    def fn(i):
+        out[i] = i + 10
+        if i == 2:
+            raise KeyError(i)
+
+    with pytest.raises(KeyError):
+        pool.run(fn, range(4))
+    assert out == [10, 11, 12, 13]           # the caller waited for every item
+    out[:] = [0] * 4
+    pool.run(lambda i: out.__setitem__(i, i), range(4))
+    assert out == [0, 1, 2, 3]
+    pool.close()
+    pool.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        pool.run(fn, range(2))
