@@ -8,13 +8,19 @@ thesis_case_seconds
 dense_1024_ns_per_element_step
     Dense stepping (every element, every step) of the full model at 1024² with the
     compiled reference's inputs (../shared/bench/reference_kernel.py: Table 4.1,
-    an F and a B seed, bimodal D_f and D_b), nanoseconds per element-step.
+    an F and a B seed, bimodal D_f and D_b), nanoseconds per element-step (wall
+    clock), with ``--threads`` (default automatic) threads; ``dense_threads`` is the
+    count the whole-grid box used. ``dense_1024_1thread_ns_per_element_step`` is the
+    same on one thread (measured alternately), ``dense_1024_cpu_ns_per_element_step``
+    the CPU time (all threads) of the threaded run.
 sparse_speedup
     A 2048² domain with 10 small lesions: time of dense stepping / time of
-    active-tile stepping, with the results checked to be bit-identical.
+    active-tile stepping, both with the same threads, with the results checked to be
+    bit-identical; ``sparse_speedup_vs_1thread_dense`` divides the one-thread dense time.
 dense_vs_reference_rounds (with ``--rounds N --run-reference``)
-    The dense measurement and the compiled reference at 1024², alternated N times
-    back to back (the machine may be shared): every round's ratio and the medians.
+    The dense measurement (threaded and one thread) and the compiled reference at
+    1024², alternated N times back to back (the machine may be shared): every
+    round's ratios and the medians.
 addon_30_lesions_seconds
     30 lentigo lesions of 3–20 mm, each on its own grid at the coarse element
     scale chosen by :func:`core.growth.choose_element_scale` (the add-on's path).
@@ -45,15 +51,15 @@ def _best(fn, repeats: int) -> tuple[float, float, object]:
     return best_wall, best_cpu, out
 
 
-def bench_thesis_case(repeats: int = 5) -> dict:
+def bench_thesis_case(repeats: int = 5, threads: int | None = None) -> dict:
     from .presets import load_preset
     from .simulation import run
 
     pr = load_preset("validation")
     shape = (100, 100)
     seeds = pr.seeds_for(shape)
-    run(pr.model, shape, 20, seeds=seeds)   # warm-up (imports, caches)
-    wall, cpu, res = _best(lambda: run(pr.model, shape, 800, seeds=seeds), repeats)
+    run(pr.model, shape, 20, seeds=seeds, threads=threads)   # warm-up (imports, caches)
+    wall, cpu, res = _best(lambda: run(pr.model, shape, 800, seeds=seeds, threads=threads), repeats)
     return {"thesis_case_seconds": wall, "thesis_case_cpu_seconds": cpu,
             "thesis_case_element_steps_computed_fraction":
                 res.stats["element_steps"] / res.stats["dense_element_steps"]}
@@ -69,30 +75,40 @@ def _reference_inputs(n: int):
     return p, seeds
 
 
-def bench_dense(n: int = 1024, repeats: int = 3) -> dict:
-    from .simulation import SimulationJob
+def bench_dense(n: int = 1024, repeats: int = 3, threads: int | None = None) -> dict:
+    """Dense n² stepping with ``threads`` (None: automatic) and with one thread, alternately."""
+    from .simulation import SimulationJob, _threads_arg
 
     p, seeds = _reference_inputs(n)
     steps = max(20, int(2e8 // (n * n)))
-    best_wall, best_cpu, res = float("inf"), float("inf"), None
+    counts = sorted({_threads_arg(threads), 1}, reverse=True)
+    best = {t: [float("inf"), float("inf")] for t in counts}
+    used, res = 1, None
     for _ in range(repeats):
-        # like the reference, time the stepping only: fields and the compiled update are
-        # built by the first (untimed) interval
-        j = SimulationJob(p, (n, n), steps + 4, seeds=seeds, mode="dense")
-        j.advance(0.0)
-        t, c = time.perf_counter(), time.process_time()
-        j.advance(1e9)
-        best_wall = min(best_wall, time.perf_counter() - t)
-        best_cpu = min(best_cpu, time.process_time() - c)
-        res = j.result()
-    wall, cpu = best_wall, best_cpu
-    return {f"dense_{n}_ns_per_element_step": wall / steps / n / n * 1e9,
-            f"dense_{n}_cpu_ns_per_element_step": cpu / steps / n / n * 1e9,
-            "dense_steps": steps, "dense_populations": res.stats["populations_stepped"]}
+        for t_req in counts:
+            # like the reference, time the stepping only: fields and the compiled update are
+            # built by the first (untimed) interval
+            j = SimulationJob(p, (n, n), steps + 4, seeds=seeds, mode="dense", threads=t_req)
+            j.advance(0.0)
+            if t_req == counts[0]:
+                used = j._dense_patch.threads
+            t, c = time.perf_counter(), time.process_time()
+            j.advance(1e9)
+            best[t_req][0] = min(best[t_req][0], time.perf_counter() - t)
+            best[t_req][1] = min(best[t_req][1], time.process_time() - c)
+            res = j.result()
+    ns = lambda s: s / steps / n / n * 1e9
+    return {f"dense_{n}_ns_per_element_step": ns(best[counts[0]][0]),
+            f"dense_{n}_cpu_ns_per_element_step": ns(best[counts[0]][1]),
+            f"dense_{n}_1thread_ns_per_element_step": ns(best[1][0]),
+            "dense_threads": used, "dense_steps": steps, "dense_populations": res.stats["populations_stepped"]}
 
 
-def bench_sparse(n: int = 2048, steps: int = 120, lesions: int = 10, preset: str = "validation") -> dict:
+def bench_sparse(n: int = 2048, steps: int = 120, lesions: int = 10, preset: str = "validation",
+                 threads: int | None = None) -> dict:
     """Active-tile vs dense stepping of an n² domain with ``lesions`` small lesions, same bits.
+
+    Both with ``threads`` (None: automatic); the dense run is also timed on one thread.
 
     The default preset is the thesis' own small lesion (§4.5.2), whose random fields are white.
     Presets with spatially correlated fields (``lentigo``, ``melanoma``) spend most of a 2048²
@@ -107,19 +123,28 @@ def bench_sparse(n: int = 2048, steps: int = 120, lesions: int = 10, preset: str
     rng = np.random.default_rng(7)
     pos = rng.uniform(0.1 * n, 0.9 * n, size=(lesions, 2))
     seeds = [Seed("F", float(r), float(c), 0.001) for r, c in pos]
+    from .simulation import _threads_arg
+
     t = time.perf_counter()
-    sparse = run(pr.model, (n, n), steps, seeds=seeds)
+    sparse = run(pr.model, (n, n), steps, seeds=seeds, threads=threads)
     t_sparse = time.perf_counter() - t
     t = time.perf_counter()
-    dense = run(pr.model, (n, n), steps, seeds=seeds, mode="dense")
+    dense = run(pr.model, (n, n), steps, seeds=seeds, mode="dense", threads=threads)
     t_dense = time.perf_counter() - t
-    same = all(np.array_equal(getattr(sparse, k), getattr(dense, k)) for k in "MNWFB")
-    return {"sparse_speedup": t_dense / t_sparse, "sparse_seconds": t_sparse, "sparse_dense_seconds": t_dense,
+    t_dense1, dense1 = t_dense, dense
+    if _threads_arg(threads) > 1:
+        t = time.perf_counter()
+        dense1 = run(pr.model, (n, n), steps, seeds=seeds, mode="dense", threads=1)
+        t_dense1 = time.perf_counter() - t
+    same = all(np.array_equal(getattr(sparse, k), getattr(d, k)) for k in "MNWFB" for d in (dense, dense1))
+    return {"sparse_speedup": t_dense / t_sparse, "sparse_speedup_vs_1thread_dense": t_dense1 / t_sparse,
+            "sparse_seconds": t_sparse, "sparse_dense_seconds": t_dense, "sparse_dense_1thread_seconds": t_dense1,
+            "sparse_threads": _threads_arg(threads),
             "sparse_identical": bool(same), "sparse_steps": steps, "sparse_preset": preset,
             "sparse_element_steps_fraction": sparse.stats["element_steps"] / sparse.stats["dense_element_steps"]}
 
 
-def bench_addon(count: int = 30, preset: str = "lentigo", epm: float = 14.0) -> dict:
+def bench_addon(count: int = 30, preset: str = "lentigo", epm: float = 14.0, threads: int | None = None) -> dict:
     from .growth import choose_element_scale, steps_for_diameter
     from .presets import load_preset
     from .simulation import run
@@ -133,7 +158,7 @@ def bench_addon(count: int = 30, preset: str = "lentigo", epm: float = 14.0) -> 
         k = choose_element_scale(float(d), epm)
         steps = steps_for_diameter(pr, float(d), epm, k)
         n = int(np.ceil(d * epm / k * 1.3)) + 16
-        run(pr.model_at(k), (n, n), steps, seed=i, seeds=pr.seeds_for((n, n), k))
+        run(pr.model_at(k), (n, n), steps, seed=i, seeds=pr.seeds_for((n, n), k), threads=threads)
         total_steps += steps
     return {"addon_30_lesions_seconds": time.perf_counter() - t, "addon_total_steps": total_steps}
 
@@ -145,21 +170,29 @@ def _run_reference(grids: list[int]) -> str:
     return subprocess.run([script, *map(str, grids)], capture_output=True, text=True, check=True).stdout
 
 
-def bench_rounds(n: int, rounds: int) -> dict:
-    """Dense stepping and the compiled reference at n², alternated ``rounds`` times."""
-    ours, ref, ratio = [], [], []
+def bench_rounds(n: int, rounds: int, threads: int | None = None) -> dict:
+    """Dense stepping (``threads`` and one thread) and the compiled reference at n², alternated
+    ``rounds`` times."""
+    ours, ours1, ref, ratio, ratio1 = [], [], [], [], []
     for _ in range(rounds):
-        d = bench_dense(n)[f"dense_{n}_ns_per_element_step"]
+        dd = bench_dense(n, threads=threads)
+        d, d1 = dd[f"dense_{n}_ns_per_element_step"], dd[f"dense_{n}_1thread_ns_per_element_step"]
         r = [json.loads(x)["ns_per_cell_step"] for x in _run_reference([n]).splitlines()
              if x.strip().startswith("{")][0]
         ours.append(d)
+        ours1.append(d1)
         ref.append(r)
         ratio.append(d / r)
-    return {f"rounds_dense_{n}_ns_per_element_step": ours, f"rounds_reference_{n}_ns_per_element_step": ref,
-            "rounds_dense_vs_reference": ratio,
+        ratio1.append(d1 / r)
+    return {f"rounds_dense_{n}_ns_per_element_step": ours, f"rounds_dense_{n}_1thread_ns_per_element_step": ours1,
+            f"rounds_reference_{n}_ns_per_element_step": ref,
+            "rounds_dense_vs_reference": ratio, "rounds_dense_1thread_vs_reference": ratio1,
+            "rounds_dense_threads": dd["dense_threads"],
             f"rounds_median_dense_{n}_ns_per_element_step": float(np.median(ours)),
+            f"rounds_median_dense_{n}_1thread_ns_per_element_step": float(np.median(ours1)),
             f"rounds_median_reference_{n}_ns_per_element_step": float(np.median(ref)),
-            "rounds_median_dense_vs_reference": float(np.median(ratio))}
+            "rounds_median_dense_vs_reference": float(np.median(ratio)),
+            "rounds_median_dense_1thread_vs_reference": float(np.median(ratio1))}
 
 
 def _reference(args) -> dict:
@@ -182,22 +215,27 @@ def _reference(args) -> dict:
 
 
 def main(args: argparse.Namespace) -> int:
+    from .simulation import _threads_arg
+
     res: dict = {}
     parts = args.only or ["thesis", "dense", "sparse", "addon"]
+    th = args.threads
+    _threads_arg(th)     # a bad --threads fails before any measurement
     if "thesis" in parts:
-        res.update(bench_thesis_case())
+        res.update(bench_thesis_case(threads=th))
     if "dense" in parts:
-        res.update(bench_dense(args.dense_size))
+        res.update(bench_dense(args.dense_size, threads=th))
     if "sparse" in parts:
-        res.update(bench_sparse(preset=args.sparse_preset))
+        res.update(bench_sparse(preset=args.sparse_preset, threads=th))
     if "addon" in parts:
-        res.update(bench_addon())
+        res.update(bench_addon(threads=th))
     res.update(_reference(args))
     if args.rounds > 1 and args.run_reference and "dense" in parts:
-        res.update(bench_rounds(args.dense_size, args.rounds))
+        res.update(bench_rounds(args.dense_size, args.rounds, threads=th))
     key = f"reference_{args.dense_size}_ns_per_element_step"
     if key in res and f"dense_{args.dense_size}_ns_per_element_step" in res:
         res["dense_vs_reference"] = res[f"dense_{args.dense_size}_ns_per_element_step"] / res[key]
+        res["dense_1thread_vs_reference"] = res[f"dense_{args.dense_size}_1thread_ns_per_element_step"] / res[key]
     res["load_average"] = os.getloadavg()[0]
     if args.json:
         folder = os.path.dirname(os.path.abspath(args.json))
@@ -226,6 +264,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--only", nargs="+", choices=["thesis", "dense", "sparse", "addon"],
                    help="run only some of the measurements")
     p.add_argument("--dense-size", type=int, default=1024, help="grid edge of the dense measurement")
+    p.add_argument("--threads", type=int, default=None,
+                   help="stepping threads (default: automatic, PIGMENT_THREADS else min(cpu count, 4)); "
+                        "the dense figures are also measured on one thread")
     p.add_argument("--reference-log", default="/tmp/ref.log",
                    help="JSON lines of ../shared/bench/run_reference.sh to compare with (if present)")
     p.add_argument("--run-reference", action="store_true",
