@@ -22,7 +22,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-__all__ = ["TILE", "FLUSH_EVERY", "SMALL_PATCH", "BLOCK_ELEMENTS", "THREAD_ELEMENTS", "ALIGN", "BLOCK_FLUSH",
+__all__ = ["TILE", "FLUSH_EVERY", "SMALL_PATCH", "BLOCK_ELEMENTS", "THREAD_ELEMENTS", "THREADED_IN_PLACE", "ALIGN", "BLOCK_FLUSH",
            "LIMIT", "REACTION_LIMIT", "FIELDS", "F32"]
 
 TILE = 8             # tile edge for active-region stepping (elements)
@@ -30,6 +30,7 @@ FLUSH_EVERY = 4      # sub-steps between cutoff flushes / active-set updates (< 
 SMALL_PATCH = 1 << 16      # elements (all fields) below which coefficients are materialised
 BLOCK_ELEMENTS = 1 << 17   # elements (all fields) per row block of one ufunc call
 THREAD_ELEMENTS = 1 << 18  # elements (all fields) below which a box is stepped by one thread
+THREADED_IN_PLACE = True   # threaded boxes in place (False: double-buffered)
 ALIGN = 16           # float32 elements per 64 bytes
 BLOCK_FLUSH = True   # cutoff flush block by block in the last sub-step (False: one pass after it)
 LIMIT = {"5-point": 0.25, "9-point": 0.375}  # max D·dt/h² of explicit Euler
@@ -142,7 +143,8 @@ class _Workers:
 class _Scratch:
     """The buffers a row block writes besides its own rows of the new state (one per thread)."""
 
-    def __init__(self, K: int, n: int, ns: int, span: bool, L: int, inplace: bool, halo_len: int) -> None:
+    def __init__(self, K: int, n: int, ns: int, span: bool, L: int, inplace: bool, halo_len: int,
+                 edges: bool = False) -> None:
         if span:
             self.tmpflat = _aligned(K * L)
             self.tmp = self.tmpflat.reshape(K, L)[:, :n]
@@ -154,6 +156,9 @@ class _Scratch:
         if inplace:
             self.dloc = _aligned(K * ns).reshape(K, ns)
             self.halo = [_aligned(K * (halo_len + ALIGN)).reshape(K, -1)[:, :halo_len + 2] for _ in range(2)]
+        if inplace and edges:     # the old rows next to the group, saved before the threads start
+            self.top, self.bottom = (_aligned(K * (halo_len + ALIGN)).reshape(K, -1)[:, :halo_len + 2]
+                                     for _ in range(2))
 
 
 class _Patch:
@@ -171,8 +176,11 @@ class _Patch:
     ``threads``: with more than one, a box of at least ``THREAD_ELEMENTS`` elements and
     at least two row blocks per thread is stepped by ``min(threads, blocks // 2)``
     threads (the job's :class:`_Workers`), each running a contiguous group of blocks
-    with its own scratch (:class:`_Scratch`). Such a box is double-buffered, so that
-    blocks only read the old state and write disjoint rows of the new one.
+    with its own scratch (:class:`_Scratch`). In place (``THREADED_IN_PLACE``), the old
+    row above each group and the old row below it are saved by the calling thread
+    before the groups start (``edge_ops``); the group's first block takes its upward
+    neighbours from the first, its last block its downward ones from the second.
+    Otherwise the box is double-buffered, and blocks only read the old state.
     """
 
     def __init__(self, job: "SimulationJob", box: tuple[int, int, int, int],
@@ -211,7 +219,7 @@ class _Patch:
         # kept (``halo``) for the next block's upward neighbours. No second whole-grid
         # buffer is streamed through memory (~10 % less time at 1024², measured); the
         # same float32 operations on every element, so the same bits.
-        self.inplace = nb > 1 and self.threads == 1
+        self.inplace = nb > 1 and (self.threads == 1 or (THREADED_IN_PLACE and n >= 2 * self.p))
         if self.inplace:
             f = _aligned(K * L + 2, 1 + W2, zero=True)
             self.flat = [f, f]
@@ -229,7 +237,18 @@ class _Patch:
         # row of its last field, the pad rows in between included (their results are
         # discarded), so that each stacked call takes NumPy's fast 1-D path.
         self.span = self.small and len(self.blocks) == 1
-        self.scratch = [_Scratch(K, n, ns, self.span, L, self.inplace, self.p) for _ in self.groups]
+        self.scratch = [_Scratch(K, n, ns, self.span, L, self.inplace, self.p, self.threads > 1)
+                        for _ in self.groups]
+        # threaded in place: copies (x·1, exact) of the old rows around each group
+        self.edge_ops = []
+        if self.inplace and self.threads > 1:
+            for g, grp in enumerate(self.groups):
+                if g > 0:               # row above the group (as the halo of a previous block)
+                    s0 = (1 + self.blocks[grp[0]][0]) * W2
+                    self.edge_ops.append((self._rows_at(s0 - W2), self.scratch[g].top))
+                if g < self.threads - 1:   # row below: positions e − P + W2 − 1 … e + W2
+                    e0 = (1 + self.blocks[grp[-1]][1]) * W2
+                    self.edge_ops.append((self._rows_at(e0 - self.p + W2), self.scratch[g].bottom))
         self.thr = None     # flush thresholds, built on first use
         st = np.lib.stride_tricks.as_strided
         # both pad columns of every row of every field, as one (K, h + 1, 2) view
@@ -253,6 +272,11 @@ class _Patch:
         self.fl_thr = job._thresholds(self.keys)
         self.fops = [[self._flush_ops(p, b, i) for i, b in enumerate(self.blocks)] for p in (0, 1)]
         self.flushed = False
+
+    def _rows_at(self, i: int) -> np.ndarray:
+        """(K, p + 2) view of the state from flat index ``i`` of every field."""
+        return np.lib.stride_tricks.as_strided(self.flat[0][i:], shape=(self.K, self.p + 2),
+                                               strides=(4 * self.L, 4), writeable=True)
 
     @staticmethod
     def _event_sites(plan: list) -> tuple:
@@ -420,8 +444,28 @@ class _Patch:
         # Row i0 − 1 already holds the previous block's new values: the upward
         # neighbours of the block's first row come from the saved old row instead.
         split = self.inplace and i0 > 0
-        hp = sc.halo[(index - 1) % 2] if split else None
+        grp = self.groups[self.group_of[index]]
+        hp = (sc.top if index == grp[0] else sc.halo[(index - 1) % 2]) if split else None
         P = min(self.p, n)   # the saved row reaches P ≥ W2 elements (aligned split), see __init__
+        # Threaded in place: row i1 may already hold the next group's new values, so the
+        # downward neighbours of the block's last P elements come from the saved old row.
+        down = self.inplace and index == grp[-1] and i1 < self.h
+        hb = sc.bottom if down else None
+
+        def pieces(*offsets):
+            """Element ranges of a stacked call reading at ``offsets``: the first P elements
+            (upward neighbours saved), the last P (downward neighbours saved), the rest."""
+            c = [0] + ([P] if split and min(offsets) < -1 else []) + \
+                ([n - P] if down and max(offsets) > 1 else []) + [n]
+            return list(zip(c[:-1], c[1:]))
+
+        def at(o, lo, hi):
+            """The stacked old state at offset ``o`` over the block's elements lo..hi."""
+            if split and o < -1 and lo == 0:
+                return hp[:, 1 + o + W2:1 + o + W2 + hi]
+            if down and o > 1 and hi == n:
+                return hb[:, 1 + o - W2:1 + o - W2 + hi - lo]
+            return V(src, 0, K, o)[:, lo:hi]
 
         def rowwise(f, A, c, O, r0, r1):
             """f(A, c, out=O) over stacked rows; (r, 1) scalars go one row at a time (2-D
@@ -439,7 +483,7 @@ class _Patch:
         K = self.K
         ops = []
         add, mul, sub, mx = np.add, np.multiply, np.subtract, np.maximum
-        if self.inplace and i1 < self.h:             # keep the old last row (x·1 is exact)
+        if self.inplace and i1 < self.h and not down:   # keep the old last row (x·1 is exact)
             ops.append((mul, st(src[e - W2:], shape=(K, P + 2), strides=(4 * L, 4), writeable=True),
                         1.0, sc.halo[index % 2]))
         if self.job._need_nl:
@@ -478,9 +522,9 @@ class _Patch:
         if self.diff_on:                             # Dd · Σ neighbours, all fields at once
             tt = Vd(0, K) if lap_first else T(0, K)
             TT = Vd if lap_first else T
-            if split:
-                ops.append((add, hp[:, 1:1 + P], V(src, 0, K, W2)[:, :P], tt[:, :P]))
-                ops.append((add, V(src, 0, K, -W2)[:, P:], V(src, 0, K, W2)[:, P:], tt[:, P:]))
+            if split or down:
+                for lo, hi in pieces(-W2, W2):
+                    ops.append((add, at(-W2, lo, hi), at(W2, lo, hi), tt[:, lo:hi]))
             else:
                 ops.append((add, V(src, 0, K, -W2), V(src, 0, K, W2), tt))
             ops.append((add, tt, V(src, 0, K, -1), tt))
@@ -488,10 +532,9 @@ class _Patch:
             if self.job.params.laplacian == "9-point":
                 ops.append((mul, tt, F32(4.0), tt))
                 for o in (-W2 - 1, -W2 + 1, W2 - 1, W2 + 1):
-                    if split and o < 0:
-                        j = 1 + o + W2
-                        ops.append((add, tt[:, :P], hp[:, j:j + P], tt[:, :P]))
-                        ops.append((add, tt[:, P:], V(src, 0, K, o)[:, P:], tt[:, P:]))
+                    if (split and o < 0) or (down and o > 0):
+                        for lo, hi in pieces(o):
+                            ops.append((add, tt[:, lo:hi], at(o, lo, hi), tt[:, lo:hi]))
                     else:
                         ops.append((add, tt, V(src, 0, K, o), tt))
             for r0, r1, d in self.d_runs:
@@ -506,6 +549,10 @@ class _Patch:
                     i = self.keys.index(k)
                     ops.append((mul, hp[i, 1 + dc:1 + dc + P], cs(f)[:P], u[:P]))
                     ops.append((mul, one(src, k, dr * W2 + dc)[P:], cs(f)[P:], u[P:]))
+                elif down and dr > 0:
+                    i = self.keys.index(k)
+                    ops.append((mul, one(src, k, dr * W2 + dc)[:n - P], cs(f)[:n - P], u[:n - P]))
+                    ops.append((mul, hb[i, 1 + dc:1 + dc + P], cs(f)[n - P:], u[n - P:]))
                 else:
                     ops.append((mul, one(src, k, dr * W2 + dc), cs(f), u))
                 ops.append((add, oned(k), u, oned(k)))
@@ -622,6 +669,8 @@ class _Patch:
                 X[:, -1] = X[:, 1]
         # the old values the mutations take from, read before an in-place update
         plan = job._event_plan(self, cur, events) if events else None
+        for a, o in self.edge_ops:            # old rows around the groups (threaded, in place)
+            np.multiply(a, 1.0, o)
         sites = self._event_sites(plan) if flush and plan else None
         ops, fops = self.ops[self.parity], self.fops[self.parity] if flush else None
 

@@ -37,13 +37,17 @@ def small_blocks(monkeypatch):
     monkeypatch.setattr(stepping, "THREAD_ELEMENTS", 0)
 
 
+@pytest.mark.parametrize("in_place", [True, False])
 @pytest.mark.parametrize("form", ["literal", "conservative"])
 @pytest.mark.parametrize("lap", ["5-point", "9-point"])
 @pytest.mark.parametrize("masked, shape", [(False, (75, 62)), (True, (75, 62)), (False, (130, 61)),
                                            (True, (130, 61))])
-def test_threaded_dense_stepping_is_bit_identical_to_one_thread(small_blocks, lap, form, masked, shape):
+def test_threaded_dense_stepping_is_bit_identical_to_one_thread(small_blocks, monkeypatch, lap, form, masked,
+                                                                 shape, in_place):
     # every population on random fields, stochastic mutations every step, W, periodic
-    # wrap (unmasked) or a mask; padded widths 64 (aligned rows) and 63
+    # wrap (unmasked) or a mask; padded widths 64 (aligned rows) and 63; threaded boxes
+    # in place (saved rows around each group) or double-buffered
+    monkeypatch.setattr(stepping, "THREADED_IN_PLACE", in_place)
     p = ModelParams().with_overrides({**MUTATING, "laplacian": lap, "diffusion_form": form})
     rng = np.random.default_rng(11)
     init = random_state(shape, rng)
@@ -57,7 +61,8 @@ def test_threaded_dense_stepping_is_bit_identical_to_one_thread(small_blocks, la
         job.advance(0.0)
         patch = job._dense_patch
         assert patch.threads == threads and len(patch.groups) == threads
-        assert patch.inplace == (threads == 1)           # threaded boxes are double-buffered
+        assert patch.inplace == (threads == 1 or in_place)
+        assert len(patch.edge_ops) == (2 * (threads - 1) if in_place else 0)
         assert all(len(g) >= 2 for g in patch.groups) and len(patch.blocks) >= 6
         job.advance(1e9)
         runs[threads] = job.result()
