@@ -22,7 +22,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-__all__ = ["TILE", "FLUSH_EVERY", "SMALL_PATCH", "BLOCK_ELEMENTS", "THREAD_ELEMENTS", "THREADED_IN_PLACE", "ALIGN", "BLOCK_FLUSH",
+__all__ = ["TILE", "FLUSH_EVERY", "SMALL_PATCH", "BLOCK_ELEMENTS", "THREAD_ELEMENTS", "THREAD_BLOCK_ELEMENTS", "THREADED_IN_PLACE", "ALIGN", "BLOCK_FLUSH",
            "LIMIT", "REACTION_LIMIT", "FIELDS", "F32"]
 
 TILE = 8             # tile edge for active-region stepping (elements)
@@ -30,6 +30,7 @@ FLUSH_EVERY = 4      # sub-steps between cutoff flushes / active-set updates (< 
 SMALL_PATCH = 1 << 16      # elements (all fields) below which coefficients are materialised
 BLOCK_ELEMENTS = 1 << 17   # elements (all fields) per row block of one ufunc call
 THREAD_ELEMENTS = 1 << 18  # elements (all fields) below which a box is stepped by one thread
+THREAD_BLOCK_ELEMENTS = 1 << 18   # elements (all fields) per row block of a threaded box (about)
 THREADED_IN_PLACE = True   # threaded boxes in place (False: double-buffered)
 ALIGN = 16           # float32 elements per 64 bytes
 BLOCK_FLUSH = True   # cutoff flush block by block in the last sub-step (False: one pass after it)
@@ -202,14 +203,24 @@ class _Patch:
         rows = max(1, BLOCK_ELEMENTS // (W2 * K))
         if rows < h:
             rows = max(m, rows // m * m)
+        nb = -(-h // rows)
+        # Threads: a box of at least THREAD_ELEMENTS and two blocks per thread. Threaded
+        # boxes take larger blocks (THREAD_BLOCK_ELEMENTS), the same number per thread:
+        # each ufunc call takes the GIL, and fewer, longer calls contend less for it.
+        t = min(threads, nb // 2) if K * h * W2 >= THREAD_ELEMENTS else 1
+        if t > 1:
+            per = max(1, round(K * h * W2 / (t * THREAD_BLOCK_ELEMENTS)))   # blocks per thread
+            r = -(-h // (t * per))
+            r = -(-r // m) * m
+            if -(-h // r) >= t:
+                rows = r
+        self.threads = t = max(t, 1)
         self.blocks = [(i, min(i + rows, h)) for i in range(0, h, rows)]
+        nb = len(self.blocks)
         n = min(h, rows) * W2
         ns = -(-n // ALIGN) * ALIGN          # scratch row stride
         self.p = -(-W2 // ALIGN) * ALIGN     # first-row split point (≤ n when blocks > 1)
-        # Threads: contiguous groups of blocks, as even as possible (see the class docstring).
-        nb = len(self.blocks)
-        t = min(threads, nb // 2) if K * h * W2 >= THREAD_ELEMENTS else 1
-        self.threads = max(t, 1)
+        # contiguous groups of blocks, one per thread, as even as possible
         cut = [g * nb // self.threads for g in range(self.threads + 1)]
         self.groups = [range(cut[g], cut[g + 1]) for g in range(self.threads)]
         self.group_of = [g for g, r in enumerate(self.groups) for _ in r]

@@ -32,22 +32,27 @@ def random_state(shape, rng):
 
 @pytest.fixture
 def small_blocks(monkeypatch):
-    """Many small row blocks, and threading from the first element on."""
+    """Many small row blocks (also on threads), and threading from the first element on."""
     monkeypatch.setattr(stepping, "BLOCK_ELEMENTS", 1500)
+    monkeypatch.setattr(stepping, "THREAD_BLOCK_ELEMENTS", 1500)
     monkeypatch.setattr(stepping, "THREAD_ELEMENTS", 0)
 
 
+@pytest.mark.parametrize("per_thread", ["many", "one"])
 @pytest.mark.parametrize("in_place", [True, False])
 @pytest.mark.parametrize("form", ["literal", "conservative"])
 @pytest.mark.parametrize("lap", ["5-point", "9-point"])
 @pytest.mark.parametrize("masked, shape", [(False, (75, 62)), (True, (75, 62)), (False, (130, 61)),
                                            (True, (130, 61))])
 def test_threaded_dense_stepping_is_bit_identical_to_one_thread(small_blocks, monkeypatch, lap, form, masked,
-                                                                 shape, in_place):
+                                                                 shape, in_place, per_thread):
     # every population on random fields, stochastic mutations every step, W, periodic
     # wrap (unmasked) or a mask; padded widths 64 (aligned rows) and 63; threaded boxes
-    # in place (saved rows around each group) or double-buffered
+    # in place (saved rows around each group) or double-buffered, with many blocks per
+    # thread or one (whose first and last rows both read saved rows)
     monkeypatch.setattr(stepping, "THREADED_IN_PLACE", in_place)
+    if per_thread == "one":
+        monkeypatch.setattr(stepping, "THREAD_BLOCK_ELEMENTS", 1 << 30)
     p = ModelParams().with_overrides({**MUTATING, "laplacian": lap, "diffusion_form": form})
     rng = np.random.default_rng(11)
     init = random_state(shape, rng)
@@ -63,7 +68,10 @@ def test_threaded_dense_stepping_is_bit_identical_to_one_thread(small_blocks, mo
         assert patch.threads == threads and len(patch.groups) == threads
         assert patch.inplace == (threads == 1 or in_place)
         assert len(patch.edge_ops) == (2 * (threads - 1) if in_place else 0)
-        assert all(len(g) >= 2 for g in patch.groups) and len(patch.blocks) >= 6
+        if threads > 1:
+            assert all(len(g) == 1 if per_thread == "one" else len(g) >= 2 for g in patch.groups)
+        else:
+            assert len(patch.blocks) >= 6
         job.advance(1e9)
         runs[threads] = job.result()
     assert bits_equal(runs[1], runs[2]) and bits_equal(runs[1], runs[3])
