@@ -22,8 +22,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-__all__ = ["TILE", "FLUSH_EVERY", "SMALL_PATCH", "BLOCK_ELEMENTS", "THREAD_ELEMENTS", "THREAD_BLOCK_ELEMENTS", "THREADED_IN_PLACE", "ALIGN", "BLOCK_FLUSH",
-           "LIMIT", "REACTION_LIMIT", "FIELDS", "F32"]
+__all__ = ["TILE", "FLUSH_EVERY", "SMALL_PATCH", "BLOCK_ELEMENTS", "THREAD_ELEMENTS", "THREAD_BLOCK_ELEMENTS",
+           "THREADED_IN_PLACE", "ALIGN", "BLOCK_FLUSH", "LIMIT", "REACTION_LIMIT", "FIELDS", "F32"]
 
 TILE = 8             # tile edge for active-region stepping (elements)
 FLUSH_EVERY = 4      # sub-steps between cutoff flushes / active-set updates (< TILE)
@@ -175,9 +175,10 @@ class _Patch:
     periodically instead. The update is compiled into a flat list of ufunc calls.
 
     ``threads``: with more than one, a box of at least ``THREAD_ELEMENTS`` elements and
-    at least two row blocks per thread is stepped by ``min(threads, blocks // 2)``
-    threads (the job's :class:`_Workers`), each running a contiguous group of blocks
-    with its own scratch (:class:`_Scratch`). In place (``THREADED_IN_PLACE``), the old
+    at least two (``BLOCK_ELEMENTS``) row blocks per thread is stepped by
+    ``self.threads = min(threads, blocks // 2)`` threads (the job's :class:`_Workers`),
+    in blocks of about ``THREAD_BLOCK_ELEMENTS``, the same number for each thread;
+    each thread runs a contiguous group of blocks with its own scratch (:class:`_Scratch`). In place (``THREADED_IN_PLACE``), the old
     row above each group and the old row below it are saved by the calling thread
     before the groups start (``edge_ops``); the group's first block takes its upward
     neighbours from the first, its last block its downward ones from the second.
