@@ -96,7 +96,10 @@ def test_threads_follow_the_block_count(small_blocks):
     job.close()
 
 
-def test_threaded_sparse_stepping_equals_one_thread_dense(small_blocks, monkeypatch):
+@pytest.mark.parametrize("correlated", [False, True])
+def test_threaded_sparse_stepping_equals_one_thread_dense(small_blocks, monkeypatch, correlated):
+    # active boxes on two threads (their F/B coefficients, and correlated terms, made box
+    # by box) against the whole grid on one thread
     used = []
 
     class Recording(stepping._Patch):
@@ -105,8 +108,11 @@ def test_threaded_sparse_stepping_equals_one_thread_dense(small_blocks, monkeypa
             used.append((self.whole, self.threads))
 
     monkeypatch.setattr(sim, "_Patch", Recording)
-    p = ModelParams().with_overrides({"P_nb": 0.0, "P_nf": 0.0,
-                                      "D_f": {"kind": "bimodal", "low": 0.0, "high": 2e-6, "high2": 2e-4}})
+    over = {"P_nb": 0.0, "P_nf": 0.0, "D_f": {"kind": "bimodal", "low": 0.0, "high": 2e-6, "high2": 2e-4}}
+    if correlated:
+        over.update({"D_f": {"kind": "uniform", "low": 0.04, "high": 0.12, "correlation": 6.0},
+                     "G_f": {"kind": "uniform", "low": 0.05, "high": 0.2, "correlation": 3.0}})
+    p = ModelParams().with_overrides(over)
     seeds = [Seed("F", 50, 50, 0.01, 6), Seed("F", 140, 60, 0.01, 6), Seed("B", 100, 150, 0.05, 6)]
     mask = np.ones((200, 190), bool)
     mask[90:110, :20] = False
