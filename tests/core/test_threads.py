@@ -79,7 +79,7 @@ def test_threaded_dense_stepping_is_bit_identical_to_one_thread(small_blocks, mo
     assert r.W.max() > 0 and r.B.max() > 0 and (r.F > 1).sum() > 10
 
 
-def test_threads_follow_the_block_count(small_blocks):
+def test_threads_follow_the_block_count(small_blocks, monkeypatch):
     # at least two blocks per thread; a box below THREAD_ELEMENTS stays on one thread
     p = ModelParams().with_overrides({"P_nb": 0.0, "P_nf": 0.0})
     seeds = [Seed("F", 30, 30, 0.01)]
@@ -89,7 +89,7 @@ def test_threads_follow_the_block_count(small_blocks):
     assert patch.threads == len(patch.blocks) // 2 > 1
     assert sorted(i for g in patch.groups for i in g) == list(range(len(patch.blocks)))
     job.close()
-    stepping.THREAD_ELEMENTS = 1 << 30   # (restored by monkeypatch)
+    monkeypatch.setattr(stepping, "THREAD_ELEMENTS", 1 << 30)
     job = SimulationJob(p, (60, 62), 4, seeds=seeds, mode="dense", threads=4)
     job.advance(0.0)
     assert job._dense_patch.threads == 1 and job._dense_patch.inplace
