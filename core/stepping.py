@@ -50,6 +50,13 @@ def _f(x):
     return x.astype(F32) if isinstance(x, np.ndarray) else float(x)
 
 
+def _scalar(x):
+    """A Python float operand as a float32 scalar: the same value (every scalar operand
+    of the update is a float32 value, and float32 loops cast it to float32 anyway), and
+    a ufunc call about 0.5 µs shorter (no value-based casting), with the GIL held."""
+    return F32(x) if isinstance(x, float) else x
+
+
 def _aligned(n: int, at: int = 0, zero: bool = False) -> np.ndarray:
     """float32 array of n elements whose element ``at`` lies on a 64-byte boundary."""
     buf = (np.zeros if zero else np.empty)(n + ALIGN, F32)
@@ -336,7 +343,7 @@ class _Patch:
         ops += [(np.greater_equal, (a[i], self.fl_thr[i], keep[i])) for i in range(K)]
         # x·keep + 0 is x where kept (|x| ≥ threshold > 0) and +0 elsewhere: exactly the
         # result of copyto(x, 0, where=|x| < threshold), several times faster (NaN stays NaN)
-        ops += [(np.multiply, (seg, keep, seg)), (np.add, (seg, 0.0, seg)),
+        ops += [(np.multiply, (seg, keep, seg)), (np.add, (seg, F32(0.0), seg)),
                 (np.logical_or.reduce, (keep, 0, None, self.fl_any[s:e]))]
         return ops
 
@@ -596,7 +603,7 @@ class _Patch:
                     ops.append((mx, O[i], self._const(lo[i, 0], n), O[i]))
         if self.inplace:
             ops = self._write_back_ops(ops, src, s, e, sc.dloc)
-        return ops
+        return [(f, _scalar(a), _scalar(b), o) for f, a, b, o in ops]
 
     def _write_back_ops(self, ops: list, src: np.ndarray, s: int, e: int, D: np.ndarray) -> list:
         """Redirect the last write of each field's block into the state buffer.
