@@ -265,7 +265,8 @@ def add_parser(subparsers) -> None:
                    help="run only some of the measurements")
     p.add_argument("--dense-size", type=int, default=1024, help="grid edge of the dense measurement")
     p.add_argument("--threads", type=int, default=None,
-                   help="stepping threads (default: automatic, PIGMENT_THREADS else min(cpu count, 4)); "
+                   help="stepping threads (default: automatic, PIGMENT_THREADS else half the cores up to 4, "
+                        "1 below 4 cores); "
                         "the dense figures are also measured on one thread")
     p.add_argument("--reference-log", default="/tmp/ref.log",
                    help="JSON lines of ../shared/bench/run_reference.sh to compare with (if present)")

@@ -78,13 +78,26 @@ _FILL = 32
 MAX_THREADS = 256
 
 
+def default_threads(cpus: int | None = None) -> int:
+    """Threads used when none are asked for: half the cores, at most 4, and one below 4 cores.
+
+    Half, because the caller (Blender's interface, a render) usually needs the other
+    cores; one on small machines, because there a second stepping thread gains only
+    ~15 % (GIL hand-offs, shared memory bandwidth; docs/model.md) and loses as soon as
+    the other core is busy.
+    """
+    n = os.cpu_count() if cpus is None else cpus
+    n = n or 1
+    return 1 if n < 4 else min(n // 2, 4)
+
+
 def _threads_arg(threads: int | None) -> int:
-    """The thread count: ``threads``, or (None) ``PIGMENT_THREADS``, else min(cpu count, 4)."""
+    """The thread count: ``threads``, or (None) ``PIGMENT_THREADS``, else :func:`default_threads`."""
     name = "threads"
     if threads is None:
         env = os.environ.get("PIGMENT_THREADS")
         if env is None or not env.strip():
-            return max(1, min(os.cpu_count() or 1, 4))
+            return default_threads()
         name = "PIGMENT_THREADS"
         try:
             threads = int(env)
@@ -93,7 +106,7 @@ def _threads_arg(threads: int | None) -> int:
     if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or \
             not 1 <= threads <= MAX_THREADS:
         raise ValueError(f"{name} = {threads!r} must be an integer in [1, {MAX_THREADS}] "
-                         "(or None: PIGMENT_THREADS, else min(cpu count, 4))")
+                         "(or None: PIGMENT_THREADS, else half the cores up to 4, 1 below 4 cores)")
     return int(threads)
 
 
@@ -738,11 +751,14 @@ class SimulationJob:
         """
         p = self.params
         active = np.zeros(self._tiles_shape, bool)
+        tiles = self.mode != "dense"   # a dense-only job never plans boxes: no tile pass
         for patch in patches:
             r0, r1, c0, c1 = patch.box
             if patch.flushed:    # flushed block by block during the last sub-step
                 patch.flushed = False
                 if np.isfinite(patch.fl_sums).all():
+                    if not tiles:
+                        continue
                     big = patch.fl_any.reshape(patch.h + 2, patch.W2)
                     tt = self._tile_any(big[1:-1, 1:-1])
                     active[r0 // TILE:r0 // TILE + tt.shape[0], c0 // TILE:c0 // TILE + tt.shape[1]] |= tt
@@ -762,6 +778,8 @@ class SimulationJob:
             keep = np.greater_equal(a, patch.thr, out=patch.below)
             np.multiply(f, keep, out=f)    # x·keep + 0: as copyto(x, 0, where=|x| < threshold)
             np.add(f, 0.0, out=f)
+            if not tiles:
+                continue
             big = keep.reshape(patch.K, patch.L)[:, :(patch.h + 2) * patch.W2] \
                 .reshape(patch.K, patch.h + 2, patch.W2).any(axis=0)
             tt = self._tile_any(big[1:-1, 1:-1])
@@ -899,7 +917,7 @@ def run(params: ModelParams, shape: tuple[int, int], steps: int, seed: int = 0,
     threads : int, optional
         Threads that step large boxes (row blocks in parallel, same result for any
         count); None: the ``PIGMENT_THREADS`` environment variable, else
-        min(cpu count, 4).
+        half the cores up to 4 (one thread on machines with fewer than 4 cores).
 
     Returns
     -------

@@ -137,7 +137,11 @@ def test_bad_thread_counts_are_refused(bad):
 def test_automatic_thread_count(monkeypatch):
     p = ModelParams()
     monkeypatch.delenv("PIGMENT_THREADS", raising=False)
-    assert SimulationJob(p, (10, 10), 1).threads == max(1, min(__import__("os").cpu_count() or 1, 4))
+    from core.simulation import default_threads
+
+    assert SimulationJob(p, (10, 10), 1).threads == default_threads()
+    # half the cores up to 4; one thread below 4 cores (a busy second core makes two slower)
+    assert [default_threads(n) for n in (1, 2, 3, 4, 6, 8, 16, 64)] == [1, 1, 1, 2, 3, 4, 4, 4]
     monkeypatch.setenv("PIGMENT_THREADS", "3")
     assert SimulationJob(p, (10, 10), 1).threads == 3
     assert SimulationJob(p, (10, 10), 1, threads=2).threads == 2     # the argument wins
