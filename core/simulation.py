@@ -52,11 +52,12 @@ from typing import Literal
 
 import numpy as np
 
+from .active_tiles import ActiveTiles
+from .coefficients import LAZY_TERMS, CoefficientFolding
 from .fields import CorrelatedTerm, sample_sparse_events, sample_term
 from .params import TERM_NAMES, ModelParams, TermSpec
 from .seeding import Seed, apply_seeds, seed_window
-from .stepping import (BLOCK_FLUSH, F32, FIELDS, FLUSH_EVERY, LIMIT, REACTION_LIMIT, TILE, _f, _nonzero,
-                       _padded, _Patch, _Workers)
+from .stepping import BLOCK_FLUSH, F32, FIELDS, FLUSH_EVERY, LIMIT, REACTION_LIMIT, TILE, _Patch, _Workers
 
 __all__ = ["SimulationResult", "SimulationJob", "Cancelled", "NumericalError", "run",
            "stability_substeps", "TILE"]
@@ -67,12 +68,6 @@ _OWNER = {"E": "M", "P_md": "M", "D_m": "M", "P_nb": "N", "P_nf": "N", "P_nw": "
           "S_fn": "N", "S_wn": "N", "D_n": "N", "P_wb": "W", "S_bw": "W", "S_fw": "W", "S_nw": "W",
           "D_w": "W", "P_fb": "F", "G_f": "F", "L_f": "F", "S_bf": "F", "S_nf": "F", "S_wf": "F",
           "D_f": "F", "G_b": "B", "L_b": "B", "S_fb": "B", "S_nb": "B", "S_wb": "B", "D_b": "B"}
-
-
-# Correlated terms drawn lazily, window by window (the own terms of F and B, which no
-# whole-grid check reads; see SimulationJob._lazy_own_terms), and the edge of a fill block.
-_LAZY = ("G_f", "L_f", "D_f", "G_b", "L_b", "D_b")
-_FILL = 32
 
 
 MAX_THREADS = 256
@@ -169,7 +164,7 @@ def stability_substeps(params: ModelParams, on_unstable: str = "substep") -> int
     return int(math.ceil(worst - 1e-9))
 
 
-class SimulationJob:
+class SimulationJob(CoefficientFolding, ActiveTiles):
     """A simulation advanced in chunks, for user interfaces (thesis §4.3–4.4).
 
     Same arguments as :func:`run`. Call :meth:`advance` until it returns True,
@@ -283,7 +278,7 @@ class SimulationJob:
                     self._events_resampled.append(name)
                 else:
                     self._events_fixed[name] = sample_sparse_events(spec, H * W, rng)
-            elif name in _LAZY and spec.correlation > 0 and spec.kind in ("uniform", "bimodal") \
+            elif name in LAZY_TERMS and spec.correlation > 0 and spec.kind in ("uniform", "bimodal") \
                     and not spec.resample and p.diffusion_form == "literal":
                 vals[name] = CorrelatedTerm(spec, (H, W), rng)   # drawn where boxes are
             else:
@@ -329,214 +324,6 @@ class SimulationJob:
             nz = self._tiles_of(self._nonzero_elements())
         self._active = nz | self._forced_tiles
 
-    def _build_coefficients(self) -> None:
-        p, v, mask, dt = self.params, self._vals, self.mask, self.dt_sub
-        H, W = self.shape
-        shp = self.shape
-        on = self.on
-        lap9 = p.laplacian == "9-point"
-        if mask is None:
-            cnt = 20.0 if lap9 else 4.0
-        else:
-            mp = np.zeros((H + 2, W + 2), F32)
-            mp[1:-1, 1:-1] = mask
-            e = mp[:-2, 1:-1] + mp[2:, 1:-1] + mp[1:-1, :-2] + mp[1:-1, 2:]
-            if lap9:
-                e = 4 * e + mp[:-2, :-2] + mp[:-2, 2:] + mp[2:, :-2] + mp[2:, 2:]
-            cnt = (e * mask).astype(F32)
-        scale = dt / 6.0 if lap9 else dt
-        conservative = p.diffusion_form == "conservative"
-        self_a, diff = {}, {}
-        self._cnt, self._scale = cnt, scale
-        for k, dname in zip(FIELDS, ("D_m", "D_n", "D_w", "D_f", "D_b")):
-            D = v[dname]
-            if not _nonzero(D):
-                diff[k], self_a[k] = None, 1.0
-            elif conservative and isinstance(D, np.ndarray):
-                faces = self._faces(D, scale, lap9)
-                diff[k] = ("cons", [(dr, dc, _padded(f, mask, 0.0, shp)) for dr, dc, f in faces])
-                self_a[k] = 1.0 - sum(f for _, _, f in faces)
-            elif k in ("W", "F", "B"):
-                diff[k], self_a[k] = "own", None      # folded in _own_terms (window by window)
-            else:
-                Dd = _f(D * scale)
-                diff[k] = ("lit", _padded(Dd if mask is None else np.where(mask, Dd, 0), mask, 0.0, shp))
-                self_a[k] = 1.0 - Dd * cnt
-        cap = lambda x: np.minimum(x * dt, 1.0) if isinstance(x, np.ndarray) else min(x * dt, 1.0)
-        cnb, cnf, cnw, cfb, cwb = (cap(v[n]) for n in ("P_nb", "P_nf", "P_nw", "P_fb", "P_wb"))
-        s = {n: v[n] * dt for n in ("S_bn", "S_fn", "S_wn", "S_bw", "S_fw", "S_nw", "S_bf", "S_nf",
-                                    "S_wf", "S_fb", "S_nb", "S_wb")}
-        P = lambda x, out: _padded(_f(x), mask, out, shp)
-        co = {}
-        # M (deviation m = M − M0): m' = a m + D-term + dt·E (n + F) + dt (E N0 − P_md M0)
-        kM = self._snap((v["E"] * p.N0 - v["P_md"] * p.M0) * dt, v["E"] * p.N0 * dt)
-        co["M"] = {"a": P(self_a["M"] - v["P_md"] * dt, 1.0), "e": P(v["E"] * dt, 0.0),
-                   "k": P(kM, 0.0) if _nonzero(kM) else None, "gl": None, "cpl": [], "diff": diff["M"]}
-        # N (deviation n = N − N0): n' = a n + D-term − Σ dt S_yn Y − dt ΣP N0
-        outN = cnb + cnf + cnw
-        kN = self._snap(-outN * p.N0, p.N0)
-        co["N"] = {"a": P(self_a["N"] - outN, 1.0), "k": P(kN, 0.0) if _nonzero(kN) else None,
-                   "gl": None, "diff": diff["N"],
-                   "cpl": [(y, P(-s[f"S_{y.lower()}n"], 0.0)) for y in ("B", "F", "W")
-                           if on[y] and _nonzero(s[f"S_{y.lower()}n"])]}
-        # W, F, B: X' = X·(a + dt G − dt (G/L) X) + D-term + Σ coupling·Y  ("Nl" = N itself)
-        self._own = {"W": (v["D_w"], cwb, 0.0, 1.0), "F": (v["D_f"], cfb, v["G_f"], v["L_f"]),
-                     "B": (v["D_b"], 0.0, v["G_b"], v["L_b"])}
-        self._grows = {k: _nonzero(o[2]) for k, o in self._own.items()}   # (decided on the whole grid)
-        self._self_a = self_a
-        self._lazy, self._filled = {}, None
-
-        def pop(k, cpl):
-            if on[k] and k != "W" and any(isinstance(x, (CorrelatedTerm, np.ndarray)) for x in self._own[k]):
-                a, gl, Dd = self._lazy_own_terms(k)    # filled where boxes are (_ensure_coefficients)
-            else:
-                a, gl, Dd = self._own_terms(k, (0, H, 0, W))
-                a = P(a, 1.0)
-                gl = None if gl is None else P(gl, 0.0)
-                if Dd is not None:
-                    Dd = _padded(Dd if mask is None else np.where(mask, Dd, 0), mask, 0.0, shp)
-            return {"a": a, "gl": gl, "k": None, "diff": ("lit", Dd) if diff[k] == "own" else diff[k],
-                    "cpl": [(y, P(q, 0.0)) for y, q in cpl if _nonzero(q) and (y == "Nl" or on[y])]}
-        co["W"] = pop("W", [("Nl", cnw - s["S_nw"]), ("B", -s["S_bw"]), ("F", -s["S_fw"])])
-        co["F"] = pop("F", [("Nl", cnf - s["S_nf"]), ("B", -s["S_bf"]), ("W", -s["S_wf"])])
-        co["B"] = pop("B", [("Nl", cnb - s["S_nb"]), ("F", cfb - s["S_fb"]), ("W", cwb - s["S_wb"])])
-        self.co = {k: c for k, c in co.items() if on[k]}
-        # W needs no clamp when every coefficient is non-negative.
-        nonneg = lambda x: bool(np.all(np.asarray(x) >= 0))
-        mco = co["M"]
-        m_pos = mco["k"] is None and nonneg(mco["a"]) and nonneg(mco["e"]) and (mco["diff"] is None or mco["diff"][0] == "lit"
-                                                           or all(nonneg(f) for _, _, f in mco["diff"][1]))
-        self._clamp = {"M": not m_pos, "N": True, "F": True, "B": True,
-                       "W": "W" in self.co and (bool(np.any(np.asarray(co["W"]["a"]) < 0)) or
-                                                any(bool(np.any(np.asarray(q) < 0)) for _, q in co["W"]["cpl"]))}
-        self._lower = {"M": F32(-p.M0), "N": F32(-p.N0), "W": F32(0), "F": F32(0), "B": F32(0)}
-        self._need_nl = any(y == "Nl" for k, c in self.co.items() for y, _ in c["cpl"])
-        # Elements where healthy skin is not a fixed point: always stepped.
-        forced = np.zeros(self.shape, bool)
-        inner = lambda x: np.asarray(x)[1:-1, 1:-1] if isinstance(x, np.ndarray) else np.asarray(x)
-        for k in ("M", "N"):
-            if k in self.co and self.co[k]["k"] is not None:
-                forced |= inner(self.co[k]["k"]) != 0
-        for k in ("W", "F", "B"):
-            for y, q in self.co.get(k, {"cpl": []})["cpl"]:
-                if y == "Nl":
-                    forced |= inner(q) * p.N0 > 0
-        self._events_step: list[tuple[str, np.ndarray, np.ndarray]] = []
-        for name, (idx, val) in self._events_fixed.items():
-            src, dst = self._route[name]
-            keep = val > 0
-            if mask is not None:
-                keep &= mask.reshape(-1)[idx]
-            if on[src] and on[dst] and keep.any():
-                forced.reshape(-1)[idx[keep]] = True
-                self._events_step.append((name, idx[keep], np.minimum(val[keep] * dt, 1.0).astype(F32)))
-        if mask is not None:
-            forced &= mask
-        self._forced = forced
-
-    def _own_terms(self, k: str, win: tuple[int, int, int, int]) -> tuple:
-        """Own-population coefficients of W, F or B on the elements ``win`` = (r0, r1, c0, c1).
-
-        (a, gl, Dd), unpadded: a = 1 − dt·decay + dt·G − cnt·Dd, gl = dt·G/L and the
-        literal diffusion weight Dd = dt·D (thesis §4.3, the logistic growth
-        X·G·(1 − X/L), the loss X·P and D∇²X folded, see docs/model.md). Every
-        operation is elementwise, so a window gives the same bits as the whole grid.
-        """
-        r0, r1, c0, c1 = win
-        D, decay, G, L = (x.window(r0, r1, c0, c1) if isinstance(x, CorrelatedTerm)
-                          else x[r0:r1, c0:c1] if isinstance(x, np.ndarray) else x for x in self._own[k])
-        dt, cnt = self.dt_sub, self._cnt
-        if isinstance(cnt, np.ndarray):
-            cnt = cnt[r0:r1, c0:c1]
-        Dd = None
-        if self._self_a[k] is not None:            # conservative (faces) or no diffusion
-            sa = self._self_a[k]
-            sa = sa[r0:r1, c0:c1] if isinstance(sa, np.ndarray) else sa
-        else:
-            Dd = _f(D * self._scale)
-            sa = 1.0 - Dd * cnt
-        g = self._grows[k]
-        a = _f(sa - decay + (G * dt if g else 0.0))
-        gl = _f(G * dt / L) if g else None
-        return a, gl, Dd
-
-    def _lazy_own_terms(self, k: str) -> tuple:
-        """Padded coefficient arrays of ``k`` whose interiors are computed only where a box
-        is stepped (:meth:`_ensure_coefficients`): a correlated term (thesis §4.4) is
-        drawn where lesions are, not over the whole grid (issue #3, cost follows lesions)."""
-        H, W = self.shape
-        probe = self._own_terms(k, (0, 1, 0, 1))
-        out = []
-        for x, outside in zip(probe, (1.0, 0.0, 0.0)):
-            if isinstance(x, np.ndarray):
-                a = np.empty((H + 2, W + 2), F32)   # pages are touched only where filled
-                self._lazy.setdefault(k, []).append((len(out), a, outside))
-                x = a
-            out.append(x)
-        if self._filled is None:
-            self._filled = np.zeros((-(-H // _FILL), -(-W // _FILL)), bool)
-        return tuple(out)
-
-    def _ensure_coefficients(self, box: tuple[int, int, int, int]) -> None:
-        """Compute the lazy coefficients on ``box`` and the element around it (see
-        :meth:`_lazy_own_terms`); blocks of _FILL² elements, each computed once."""
-        if not self._lazy:
-            return
-        H, W = self.shape
-        r0, r1, c0, c1 = box
-        t0, t1 = max(r0 - 1, 0) // _FILL, -(-min(r1 + 1, H) // _FILL)
-        u0, u1 = max(c0 - 1, 0) // _FILL, -(-min(c1 + 1, W) // _FILL)
-        todo = ~self._filled[t0:t1, u0:u1]
-        if not todo.any():
-            return
-        rows, cols = np.flatnonzero(todo.any(axis=1)), np.flatnonzero(todo.any(axis=0))
-        t0, t1, u0, u1 = t0 + rows[0], t0 + rows[-1] + 1, u0 + cols[0], u0 + cols[-1] + 1
-        win = (t0 * _FILL, min(t1 * _FILL, H), u0 * _FILL, min(u1 * _FILL, W))
-        wr0, wr1, wc0, wc1 = win
-        outside = None if self.mask is None else ~self.mask[wr0:wr1, wc0:wc1]
-        for k, arrays in self._lazy.items():
-            vals = self._own_terms(k, win)
-            for i, a, out in arrays:
-                dst = a[wr0 + 1:wr1 + 1, wc0 + 1:wc1 + 1]
-                dst[...] = vals[i]
-                if outside is not None:
-                    dst[outside] = out
-                # the pad ring next to the window holds ``out`` (as _padded makes it)
-                if wr0 == 0:
-                    a[0, wc0:wc1 + 2] = out
-                if wr1 == H:
-                    a[H + 1, wc0:wc1 + 2] = out
-                if wc0 == 0:
-                    a[wr0:wr1 + 2, 0] = out
-                if wc1 == W:
-                    a[wr0:wr1 + 2, W + 1] = out
-        self._filled[t0:t1, u0:u1] = True
-
-    @staticmethod
-    def _snap(x, scale):
-        """Rounding-level residues of an equilibrium (|x| ≤ 1e-6·scale) are exactly 0."""
-        tol = 1e-6 * np.abs(scale)
-        if isinstance(x, np.ndarray):
-            return np.where(np.abs(x) <= tol, 0.0, x).astype(F32)
-        return 0.0 if abs(x) <= tol else float(x)
-
-    def _faces(self, D, scale, lap9):
-        """Face weights dt·(D_i + D_j)/2 of the conservative form ∇·(D∇X)."""
-        dirs = [(-1, 0, 1.0), (1, 0, 1.0), (0, -1, 1.0), (0, 1, 1.0)]
-        if lap9:
-            dirs = [(dr, dc, 4.0) for dr, dc, _ in dirs] + \
-                   [(-1, -1, 1.0), (-1, 1, 1.0), (1, -1, 1.0), (1, 1, 1.0)]
-        out = []
-        for dr, dc, w in dirs:
-            face = 0.5 * (D + np.roll(D, (-dr, -dc), axis=(0, 1))) * (w * scale)
-            if self.mask is not None:
-                mp = np.zeros((self.shape[0] + 2, self.shape[1] + 2), bool)
-                mp[1:-1, 1:-1] = self.mask
-                nb = mp[1 + dr:mp.shape[0] - 1 + dr, 1 + dc:mp.shape[1] - 1 + dc]
-                face = np.where(self.mask & nb, face, 0.0)
-            out.append((dr, dc, face.astype(F32)))
-        return out
-
     # ------------------------------------------------------------- kernel
     def _event_plan(self, patch: _Patch, cur: dict, events: list) -> list:
         """Sparse mutations in the box (Table 4.1: "1 in K cells receives U(a, b)"):
@@ -570,95 +357,6 @@ class SimulationJob:
             s_new[li] = np.maximum(s_new[li] - amt, self._lower[src])
             d_new = nxt[dst].reshape(-1)
             d_new[li] = d_new[li] + amt
-
-    # ------------------------------------------------------- active tiles
-    def _tiles_of(self, a: np.ndarray) -> np.ndarray:
-        """Tiles holding any True element of a sparse (H, W) mask (cost follows the Trues)."""
-        t = np.zeros(self._tiles_shape, bool)
-        idx = np.flatnonzero(a)
-        if idx.size:
-            W = a.shape[1]
-            t[(idx // W) // TILE, (idx % W) // TILE] = True
-        return t
-
-    def _tile_any(self, a: np.ndarray) -> np.ndarray:
-        rs, cs = np.arange(0, a.shape[0], TILE), np.arange(0, a.shape[1], TILE)
-        return np.logical_or.reduceat(np.logical_or.reduceat(a, rs, axis=0), cs, axis=1)
-
-    def _nonzero_elements(self, box=None) -> np.ndarray:
-        H, W = self.shape
-        r0, r1, c0, c1 = box or (0, H, 0, W)
-        nz = np.zeros((r1 - r0, c1 - c0), bool)
-        for G in self._G.values():
-            nz |= G[r0 + 1:r1 + 1, c0 + 1:c1 + 1] != 0
-        return nz
-
-    def _dilate(self, t: np.ndarray) -> np.ndarray:
-        out = t.copy()
-        for axis in (0, 1):
-            src = out.copy()
-            if self._periodic:
-                out |= np.roll(src, 1, axis) | np.roll(src, -1, axis)
-            elif axis == 0:
-                out[1:] |= src[:-1]
-                out[:-1] |= src[1:]
-            else:
-                out[:, 1:] |= src[:, :-1]
-                out[:, :-1] |= src[:, 1:]
-        return out
-
-    def _plan_boxes(self, extra_tiles: np.ndarray | None) -> list | None:
-        """Boxes to step for the next interval, or None for dense stepping."""
-        if self.mode == "dense":
-            return None
-        if extra_tiles is None and self._last_plan is not None and \
-                np.array_equal(self._last_plan[0], self._active):
-            return self._last_plan[1]
-        key = self._active.copy()
-        active = self._dilate(self._active) | self._forced_tiles
-        if extra_tiles is not None:
-            active |= self._dilate(extra_tiles)
-        self._active_dilated = active
-        if not active.any():
-            return []
-        if self._periodic and (active[0].any() or active[-1].any() or active[:, 0].any()
-                               or active[:, -1].any()):
-            if extra_tiles is None:
-                self._last_plan = (key, None)
-            return None  # a box touching a periodic border would need a wrapped ring
-        boxes = None if (self.mode == "auto" and active.mean() > 0.45) else self._boxes_from_tiles(active)
-        if extra_tiles is None:
-            self._last_plan = (key, boxes)
-        return boxes
-
-    def _boxes_from_tiles(self, active: np.ndarray) -> list[tuple[int, int, int, int]]:
-        """Split the active tiles into boxes separated by at least one inactive tile row
-        or column (recursive XY cut), so that the ring around each box is healthy."""
-        H, W = self.shape
-        out: list[tuple[int, int, int, int]] = []
-
-        def cut(r0, r1, c0, c1, axis):
-            sub = active[r0:r1, c0:c1]
-            rows, cols = np.flatnonzero(sub.any(axis=1)), np.flatnonzero(sub.any(axis=0))
-            if rows.size == 0:
-                return
-            r0, r1, c0, c1 = r0 + rows[0], r0 + rows[-1] + 1, c0 + cols[0], c0 + cols[-1] + 1
-            for ax in (axis, 1 - axis):
-                idx = np.flatnonzero(active[r0:r1, c0:c1].any(axis=1 - ax))
-                gaps = np.flatnonzero(np.diff(idx) > 1)
-                if gaps.size:
-                    g = gaps[0]
-                    if ax == 0:
-                        cut(r0, r0 + idx[g] + 1, c0, c1, 1)
-                        cut(r0 + idx[g + 1], r1, c0, c1, 1)
-                    else:
-                        cut(r0, r1, c0, c0 + idx[g] + 1, 0)
-                        cut(r0, r1, c0 + idx[g + 1], c1, 0)
-                    return
-            out.append((r0 * TILE, min(r1 * TILE, H), c0 * TILE, min(c1 * TILE, W)))
-
-        cut(0, active.shape[0], 0, active.shape[1], 0)
-        return sorted(out)
 
     # --------------------------------------------------------------- stepping
     def _interval_events(self, n_steps: int) -> tuple[list[list], np.ndarray | None]:

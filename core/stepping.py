@@ -19,8 +19,12 @@ import queue
 import threading
 import weakref
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .simulation import SimulationJob
 
 __all__ = ["TILE", "FLUSH_EVERY", "SMALL_PATCH", "BLOCK_ELEMENTS", "THREAD_ELEMENTS", "THREAD_BLOCK_ELEMENTS",
            "THREADED_IN_PLACE", "ALIGN", "BLOCK_FLUSH", "LIMIT", "REACTION_LIMIT", "FIELDS", "F32"]

@@ -1,0 +1,109 @@
+"""Active tiles: the parts of the grid that differ from healthy skin, and the boxes stepped.
+
+Cost follows the lesions (issue #3): the grid is cut into TILE×TILE tiles and only
+tiles that differ from healthy skin (thesis §4.3: healthy skin is a fixed point of
+the update), dilated by one tile, are stepped, as rectangular boxes separated by at
+least one healthy tile so that each box's ring is healthy.
+
+:class:`ActiveTiles` is a part of :class:`core.simulation.SimulationJob`, kept in its
+own file.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .stepping import TILE
+
+__all__ = ["ActiveTiles"]
+
+
+class ActiveTiles:
+    """The active-tile part of :class:`core.simulation.SimulationJob`."""
+
+    def _tiles_of(self, a: np.ndarray) -> np.ndarray:
+        """Tiles holding any True element of a sparse (H, W) mask (cost follows the Trues)."""
+        t = np.zeros(self._tiles_shape, bool)
+        idx = np.flatnonzero(a)
+        if idx.size:
+            W = a.shape[1]
+            t[(idx // W) // TILE, (idx % W) // TILE] = True
+        return t
+
+    def _tile_any(self, a: np.ndarray) -> np.ndarray:
+        rs, cs = np.arange(0, a.shape[0], TILE), np.arange(0, a.shape[1], TILE)
+        return np.logical_or.reduceat(np.logical_or.reduceat(a, rs, axis=0), cs, axis=1)
+
+    def _nonzero_elements(self, box=None) -> np.ndarray:
+        H, W = self.shape
+        r0, r1, c0, c1 = box or (0, H, 0, W)
+        nz = np.zeros((r1 - r0, c1 - c0), bool)
+        for G in self._G.values():
+            nz |= G[r0 + 1:r1 + 1, c0 + 1:c1 + 1] != 0
+        return nz
+
+    def _dilate(self, t: np.ndarray) -> np.ndarray:
+        out = t.copy()
+        for axis in (0, 1):
+            src = out.copy()
+            if self._periodic:
+                out |= np.roll(src, 1, axis) | np.roll(src, -1, axis)
+            elif axis == 0:
+                out[1:] |= src[:-1]
+                out[:-1] |= src[1:]
+            else:
+                out[:, 1:] |= src[:, :-1]
+                out[:, :-1] |= src[:, 1:]
+        return out
+
+    def _plan_boxes(self, extra_tiles: np.ndarray | None) -> list | None:
+        """Boxes to step for the next interval, or None for dense stepping."""
+        if self.mode == "dense":
+            return None
+        if extra_tiles is None and self._last_plan is not None and \
+                np.array_equal(self._last_plan[0], self._active):
+            return self._last_plan[1]
+        key = self._active.copy()
+        active = self._dilate(self._active) | self._forced_tiles
+        if extra_tiles is not None:
+            active |= self._dilate(extra_tiles)
+        self._active_dilated = active
+        if not active.any():
+            return []
+        if self._periodic and (active[0].any() or active[-1].any() or active[:, 0].any()
+                               or active[:, -1].any()):
+            if extra_tiles is None:
+                self._last_plan = (key, None)
+            return None  # a box touching a periodic border would need a wrapped ring
+        boxes = None if (self.mode == "auto" and active.mean() > 0.45) else self._boxes_from_tiles(active)
+        if extra_tiles is None:
+            self._last_plan = (key, boxes)
+        return boxes
+
+    def _boxes_from_tiles(self, active: np.ndarray) -> list[tuple[int, int, int, int]]:
+        """Split the active tiles into boxes separated by at least one inactive tile row
+        or column (recursive XY cut), so that the ring around each box is healthy."""
+        H, W = self.shape
+        out: list[tuple[int, int, int, int]] = []
+
+        def cut(r0, r1, c0, c1, axis):
+            sub = active[r0:r1, c0:c1]
+            rows, cols = np.flatnonzero(sub.any(axis=1)), np.flatnonzero(sub.any(axis=0))
+            if rows.size == 0:
+                return
+            r0, r1, c0, c1 = r0 + rows[0], r0 + rows[-1] + 1, c0 + cols[0], c0 + cols[-1] + 1
+            for ax in (axis, 1 - axis):
+                idx = np.flatnonzero(active[r0:r1, c0:c1].any(axis=1 - ax))
+                gaps = np.flatnonzero(np.diff(idx) > 1)
+                if gaps.size:
+                    g = gaps[0]
+                    if ax == 0:
+                        cut(r0, r0 + idx[g] + 1, c0, c1, 1)
+                        cut(r0 + idx[g + 1], r1, c0, c1, 1)
+                    else:
+                        cut(r0, r1, c0, c0 + idx[g] + 1, 0)
+                        cut(r0, r1, c0 + idx[g + 1], c1, 0)
+                    return
+            out.append((r0 * TILE, min(r1 * TILE, H), c0 * TILE, min(c1 * TILE, W)))
+
+        cut(0, active.shape[0], 0, active.shape[1], 0)
+        return sorted(out)
