@@ -15,8 +15,9 @@ dense_1024_ns_per_element_step
     the CPU time (all threads) of the threaded run.
 sparse_speedup
     A 2048² domain with 10 small lesions: time of dense stepping / time of
-    active-tile stepping, both with the same threads, with the results checked to be
-    bit-identical; ``sparse_speedup_vs_1thread_dense`` divides the one-thread dense time.
+    active-tile stepping, both with the same threads, best of 3 each, with the results
+    checked to be bit-identical; ``sparse_speedup_vs_1thread_dense`` divides the
+    one-thread dense time. ``--sparse-preset`` picks the lesion preset.
 dense_vs_reference_rounds (with ``--rounds N --run-reference``)
     The dense measurement (threaded and one thread) and the compiled reference at
     1024², alternated N times back to back (the machine may be shared): every
@@ -28,6 +29,7 @@ addon_30_lesions_seconds
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import subprocess
@@ -44,6 +46,8 @@ REF_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."
 def _best(fn, repeats: int) -> tuple[float, float, object]:
     best_wall, best_cpu, out = float("inf"), float("inf"), None
     for _ in range(repeats):
+        out = None
+        gc.collect()    # the previous run's job (a reference cycle with its patches) goes first
         t, c = time.perf_counter(), time.process_time()
         out = fn()
         best_wall = min(best_wall, time.perf_counter() - t)
@@ -105,41 +109,37 @@ def bench_dense(n: int = 1024, repeats: int = 3, threads: int | None = None) -> 
 
 
 def bench_sparse(n: int = 2048, steps: int = 120, lesions: int = 10, preset: str = "validation",
-                 threads: int | None = None) -> dict:
+                 threads: int | None = None, repeats: int = 3) -> dict:
     """Active-tile vs dense stepping of an n² domain with ``lesions`` small lesions, same bits.
 
-    Both with ``threads`` (None: automatic); the dense run is also timed on one thread.
-
-    The default preset is the thesis' own small lesion (§4.5.2), whose random fields are white.
-    Presets with spatially correlated fields (``lentigo``, ``melanoma``) spend most of a 2048²
-    run drawing those fields over the whole grid (an FFT smoothing, ~0.8 s here), which costs
-    the same in both modes; ``bench --sparse-preset lentigo`` measures that case.
+    Both with ``threads`` (None: automatic); the dense run is also timed on one thread
+    when ``threads`` is more than one. Each time is the best of ``repeats`` runs (single
+    runs of a fraction of a second vary by 2× on this shared machine), the dense ones
+    included, so the ratio compares like with like. Random fields and correlated terms
+    are part of both times. The default preset is the thesis' own small lesion (§4.5.2),
+    with white random fields; ``--sparse-preset lentigo`` (a correlated D_f) and
+    ``melanoma`` (correlated D_f, G_f, L_f) measure presets whose correlated terms are
+    drawn only on the stepped boxes.
     """
     from .presets import load_preset
     from .seeding import Seed
-    from .simulation import run
+    from .simulation import _threads_arg, run
 
     pr = load_preset(preset)
     rng = np.random.default_rng(7)
     pos = rng.uniform(0.1 * n, 0.9 * n, size=(lesions, 2))
     seeds = [Seed("F", float(r), float(c), 0.001) for r, c in pos]
-    from .simulation import _threads_arg
-
-    t = time.perf_counter()
-    sparse = run(pr.model, (n, n), steps, seeds=seeds, threads=threads)
-    t_sparse = time.perf_counter() - t
-    t = time.perf_counter()
-    dense = run(pr.model, (n, n), steps, seeds=seeds, mode="dense", threads=threads)
-    t_dense = time.perf_counter() - t
+    t_sparse, _, sparse = _best(lambda: run(pr.model, (n, n), steps, seeds=seeds, threads=threads), repeats)
+    t_dense, _, dense = _best(lambda: run(pr.model, (n, n), steps, seeds=seeds, mode="dense", threads=threads),
+                              repeats)
     t_dense1, dense1 = t_dense, dense
     if _threads_arg(threads) > 1:
-        t = time.perf_counter()
-        dense1 = run(pr.model, (n, n), steps, seeds=seeds, mode="dense", threads=1)
-        t_dense1 = time.perf_counter() - t
+        t_dense1, _, dense1 = _best(lambda: run(pr.model, (n, n), steps, seeds=seeds, mode="dense", threads=1),
+                                    repeats)
     same = all(np.array_equal(getattr(sparse, k), getattr(d, k)) for k in "MNWFB" for d in (dense, dense1))
     return {"sparse_speedup": t_dense / t_sparse, "sparse_speedup_vs_1thread_dense": t_dense1 / t_sparse,
             "sparse_seconds": t_sparse, "sparse_dense_seconds": t_dense, "sparse_dense_1thread_seconds": t_dense1,
-            "sparse_threads": _threads_arg(threads),
+            "sparse_threads": _threads_arg(threads), "sparse_repeats": repeats,
             "sparse_identical": bool(same), "sparse_steps": steps, "sparse_preset": preset,
             "sparse_element_steps_fraction": sparse.stats["element_steps"] / sparse.stats["dense_element_steps"]}
 
