@@ -57,7 +57,8 @@ from .coefficients import LAZY_TERMS, CoefficientFolding
 from .fields import CorrelatedTerm, sample_sparse_events, sample_term
 from .params import TERM_NAMES, ModelParams, TermSpec
 from .seeding import Seed, apply_seeds, seed_window
-from .stepping import BLOCK_FLUSH, F32, FIELDS, FLUSH_EVERY, LIMIT, REACTION_LIMIT, TILE, _Patch, _Workers
+from .stepping import (BLOCK_FLUSH, F32, FIELDS, FINITE_BITS, FLUSH_EVERY, LIMIT, REACTION_LIMIT, TILE, _Patch,
+                       _Workers)
 
 __all__ = ["SimulationResult", "SimulationJob", "Cancelled", "NumericalError", "run",
            "stability_substeps", "TILE"]
@@ -454,7 +455,7 @@ class SimulationJob(CoefficientFolding, ActiveTiles):
             r0, r1, c0, c1 = patch.box
             if patch.flushed:    # flushed block by block during the last sub-step
                 patch.flushed = False
-                if np.isfinite(patch.fl_sums).all():
+                if (patch.fl_sums < FINITE_BITS).all():
                     if not tiles:
                         continue
                     big = patch.fl_any.reshape(patch.h + 2, patch.W2)

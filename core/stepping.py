@@ -43,6 +43,8 @@ REACTION_LIMIT = 1.0  # max rate·dt (P_md, G_f, G_b) before sub-stepping
 FIELDS = ("M", "N", "W", "F", "B")
 
 F32 = np.float32
+I32 = np.int32
+FINITE_BITS = 0x7F800000   # bits(|x|) below this: x is finite
 
 
 def _nonzero(x) -> bool:
@@ -164,7 +166,6 @@ class _Scratch:
             self.tmp = _aligned(K * ns).reshape(K, ns)[:, :n]
         self.tmp2 = _aligned(n)
         self.nl = _aligned(n)
-        self.fl_keep = np.empty((K, n), bool)
         if inplace:
             self.dloc = _aligned(K * ns).reshape(K, ns)
             self.halo = [_aligned(K * (halo_len + ALIGN)).reshape(K, -1)[:, :halo_len + 2] for _ in range(2)]
@@ -290,9 +291,10 @@ class _Patch:
         # Cutoff flush of the interval's last sub-step, block by block while the block
         # is in cache (see SimulationJob._flush): |x| (scratch), per-field maxima (NaN/inf
         # check), at-or-above-threshold mask, zeroing, and "some field above" per element.
-        self.fl_any = np.zeros((h + 2) * W2, bool)
-        self.fl_sums = np.empty((len(self.blocks), K), F32)
+        self.fl_any = np.zeros((h + 2) * W2, np.int32)      # non-zero: some field kept
+        self.fl_sums = np.empty((len(self.blocks), K), np.int32)   # max bits(|x|) per block, field
         self.fl_thr = job._thresholds(self.keys)
+        self.fl_bits = [I32(np.array(t, F32).view(np.int32) - 1) for t in self.fl_thr]
         self.fops = [[self._flush_ops(p, b, i) for i, b in enumerate(self.blocks)] for p in (0, 1)]
         self.flushed = False
 
@@ -342,13 +344,23 @@ class _Patch:
         out = self.flat[parity] if self.inplace else self.flat[1 - parity]
         seg = np.lib.stride_tricks.as_strided(out[1 + s:], shape=(K, n), strides=(4 * L, 4), writeable=True)
         sc = self.scratch[self.group_of[index]]
-        a, keep = sc.tmp[:, :n], sc.fl_keep[:, :n]
-        ops = [(np.absolute, (seg, a)), (np.maximum.reduce, (a, 1, None, self.fl_sums[index]))]
-        ops += [(np.greater_equal, (a[i], self.fl_thr[i], keep[i])) for i in range(K)]
-        # x·keep + 0 is x where kept (|x| ≥ threshold > 0) and +0 elsewhere: exactly the
-        # result of copyto(x, 0, where=|x| < threshold), several times faster (NaN stays NaN)
-        ops += [(np.multiply, (seg, keep, seg)), (np.add, (seg, F32(0.0), seg)),
-                (np.logical_or.reduce, (keep, 0, None, self.fl_any[s:e]))]
+        # On the float32 bits as int32 (IEEE order: |x| ≥ t ⇔ bits(|x|) ≥ bits(t) for t > 0,
+        # NaN and inf above every threshold): a = bits(|x|); per-field maxima (NaN/inf check);
+        # a = (bits(t) − 1 − a) >> 31, all ones where kept and 0 where flushed; x &= a. The
+        # result is x where kept and +0 elsewhere, the bits of copyto(x, 0, where=|x| < t)
+        # and of the float form x·keep + 0 (_flush_sites), in six integer passes, no casts.
+        segi, a = seg.view(np.int32), sc.tmp[:, :n].view(np.int32)
+        ops = [(np.bitwise_and, (segi, I32(0x7FFFFFFF), a)),
+               (np.maximum.reduce, (a, 1, None, self.fl_sums[index]))]
+        ops += [(np.subtract, (self.fl_bits[i], a[i], a[i])) for i in range(K)]
+        ops += [(np.right_shift, (a, I32(31), a)), (np.bitwise_and, (segi, a, segi))]
+        if self.job.mode != "dense":     # "some field kept", for the active tiles (a dense-only
+            anyk = self.fl_any[s:e]       # job never plans boxes); K − 1 contiguous ORs are
+            if K == 1:                    # faster than bitwise_or.reduce over the field axis
+                ops.append((np.bitwise_or, (a[0], I32(0), anyk)))
+            else:
+                ops.append((np.bitwise_or, (a[0], a[1], anyk)))
+                ops += [(np.bitwise_or, (anyk, a[i], anyk)) for i in range(2, K)]
         return ops
 
     # Local coefficients: scalar, or (h, W2) array in the patch's row layout.
