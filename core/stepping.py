@@ -289,8 +289,8 @@ class _Patch:
         else:
             self.ops = [[self._compile(p, b, i) for i, b in enumerate(self.blocks)] for p in (0, 1)]
         # Cutoff flush of the interval's last sub-step, block by block while the block
-        # is in cache (see SimulationJob._flush): |x| (scratch), per-field maxima (NaN/inf
-        # check), at-or-above-threshold mask, zeroing, and "some field above" per element.
+        # is in cache (see SimulationJob._flush and _flush_ops): bits(|x|) (scratch), their
+        # per-field maxima (NaN/inf check), the keep mask, zeroing, "some field kept".
         self.fl_any = np.zeros((h + 2) * W2, np.int32)      # non-zero: some field kept
         self.fl_sums = np.empty((len(self.blocks), K), np.int32)   # max bits(|x|) per block, field
         self.fl_thr = job._thresholds(self.keys)
