@@ -2,7 +2,8 @@
 
 Colour (thesis §5.3): :func:`core.colour_mapping.apply_density` on the affected texels only,
 with one M_max for all lesions; ``strength`` scales the change and ``darkness_variation`` gives
-each visible lesion its own shade (:func:`lesion_shades`). Padding (:mod:`core.island_padding`)
+each visible lesion its own shade (:func:`lesion_shades`); over excluded skin (the lips and
+nails) the change fades to nothing (:func:`fade_excluded`). Padding (:mod:`core.island_padding`)
 runs in small windows around the changed texels only, so cost follows the lesions.
 """
 from __future__ import annotations
@@ -14,7 +15,7 @@ from .lesion_resampling import SurfaceGeometry
 from .lesion_settings import LesionSettings
 from .surface_texels import rasterize
 
-__all__ = ["SHADE_FULL_MM", "lesion_shades", "colour_texels", "pad_changed"]
+__all__ = ["SHADE_FULL_MM", "lesion_shades", "fade_excluded", "colour_texels", "pad_changed"]
 
 
 SHADE_FULL_MM = 8.0     # lesions at least this wide draw their shade evenly from [1 − v, 1]
@@ -55,10 +56,53 @@ def lesion_shades(diameters_mm: np.ndarray, variation: float, seed: int) -> np.n
     return (1.0 - v * u).astype(np.float32)
 
 
+def fade_excluded(base_px: np.ndarray, new_px: np.ndarray, mval: np.ndarray,
+                  exclusion: np.ndarray, M_d: float) -> tuple[np.ndarray, np.ndarray]:
+    """Fade a lesion's colour change and its M deviation to nothing over excluded skin.
+
+    Solar lentigines do not grow on the vermilion of the lips nor on nail plates
+    (:func:`core.lesion_placement.lips_and_nails`); seeds are kept off them, but a spot of up
+    to 20 mm seeded next to them would still spread onto them. With ``e`` the exclusion at a
+    texel, colour and density are faded by the same factor ``1 − e``::
+
+        rgb = base + (1 − e)·(new − base),    M = M_d + (1 − e)·(M − M_d)
+
+    so the density output stays the one the colour came from. Texels with ``e = 0`` are
+    returned bit for bit unchanged; with ``e = 1`` exactly ``base`` and ``M_d``. Not in the
+    thesis (its lesions are placed by hand, §4.3).
+
+    Parameters
+    ----------
+    base_px, new_px : (K, 3) float32 colour of each texel before / after the lesion, in the
+        image's encoding.
+    mval : (K,) float32 M of each texel (thesis §4.3).
+    exclusion : (K,) float in [0, 1]
+        ``e`` (:func:`core.lesion_resampling.texel_exclusion`).
+    M_d : float
+        Healthy M.
+
+    Returns
+    -------
+    (new_px, mval) : new float32 arrays; the inputs are not modified.
+    """
+    e = np.asarray(exclusion, dtype=np.float32)
+    if e.shape != np.shape(mval) or not np.all((e >= 0) & (e <= 1)):
+        raise ValueError(f"exclusion must have the shape of mval {np.shape(mval)} with values in [0, 1]")
+    new_px = np.array(new_px, dtype=np.float32, copy=True)
+    mval = np.array(mval, dtype=np.float32, copy=True)
+    part = np.flatnonzero(e > 0)              # only these change: elsewhere bit for bit the same
+    if part.size:
+        keep = (np.float32(1.0) - e[part])
+        base = np.asarray(base_px, np.float32)[part]
+        new_px[part] = base + keep[:, None] * (new_px[part] - base)
+        mval[part] = np.float32(M_d) + keep * (mval[part] - np.float32(M_d))
+    return new_px, mval
+
+
 def colour_texels(rgb: np.ndarray, density: np.ndarray, lesion_id: np.ndarray,
                   footprint: np.ndarray, flat: np.ndarray, mval: np.ndarray, ids: np.ndarray,
                   sizes: np.ndarray, colour, encoding: str, settings: LesionSettings,
-                  M_d: float) -> float | None:
+                  M_d: float, exclusion: np.ndarray | None = None) -> float | None:
     """Write the lesions' colour (thesis §5.3), M and ids into the new output arrays, in place.
 
     Parameters
@@ -70,6 +114,10 @@ def colour_texels(rgb: np.ndarray, density: np.ndarray, lesion_id: np.ndarray,
     encoding : {"srgb", "linear"}
     settings : LesionSettings — ``strength``, ``darkness_variation`` and ``seed`` are used.
     M_d : float, healthy M.
+    exclusion : (K,) float in [0, 1], optional
+        Per texel, how much it is excluded skin (the lips and nails): the lesion fades there
+        (:func:`fade_excluded`). Texels fully excluded keep base colour, M_d and id 0. M_max
+        is taken before the fade, so colours away from the excluded skin do not move.
 
     Returns
     -------
@@ -95,6 +143,11 @@ def colour_texels(rgb: np.ndarray, density: np.ndarray, lesion_id: np.ndarray,
             new_px = base_px + gain[:, None] * (new_px - base_px)
             new_px = np.clip(new_px, 0.0, 1.0 if encoding == "srgb" else None)
         new_px = new_px.astype(np.float32)
+        if exclusion is not None:
+            new_px, mval = fade_excluded(base_px, new_px, mval, exclusion, M_d)
+            show = np.asarray(exclusion) < 1.0      # fully excluded: no lesion there at all
+            rows, cols, ids = rows[show], cols[show], ids[show]
+            base_px, new_px, mval = base_px[show], new_px[show], mval[show]
         rgb[rows, cols, :3] = new_px
         density[rows, cols] = mval
         lesion_id[rows, cols] = ids

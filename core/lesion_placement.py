@@ -74,7 +74,7 @@ def _frame(up, forward) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def sun_exposure(mesh: MeshArrays, up=(0.0, 0.0, 1.0), forward=(0.0, -1.0, 0.0),
                  elsewhere: float = 0.0, regions: bool = True,
-                 exclude_lips_nails: bool = True) -> np.ndarray:
+                 exclude_lips_nails: bool = True, exclusion: np.ndarray | None = None) -> np.ndarray:
     """(V,) sun-exposure weight in [0, 1] for a standing human (see the module docstring).
 
     Parameters
@@ -91,6 +91,9 @@ def sun_exposure(mesh: MeshArrays, up=(0.0, 0.0, 1.0), forward=(0.0, -1.0, 0.0),
     exclude_lips_nails : bool
         With ``regions``, multiply by ``1 − lips_and_nails(mesh)``: no weight on the lips
         (vermilion and mouth) nor the fingertips that carry the nails (:func:`lips_and_nails`).
+    exclusion : (V,) float32, optional
+        ``lips_and_nails(mesh, up, forward)`` if already computed (the surface pipeline also
+        fades the lesions over it); computed here when None.
     """
     if not 0.0 <= float(elsewhere) <= 1.0:
         raise ValueError(f"elsewhere must be in [0, 1], got {elsewhere!r}")
@@ -116,7 +119,7 @@ def sun_exposure(mesh: MeshArrays, up=(0.0, 0.0, 1.0), forward=(0.0, -1.0, 0.0),
     rest = np.clip(1.0 - head - arms, 0.0, 1.0)
     w = np.clip(w + rest * float(elsewhere), 0.0, 1.0)
     if exclude_lips_nails:
-        w = w * (1.0 - lips_and_nails(mesh, up, forward))
+        w = w * (1.0 - (lips_and_nails(mesh, up, forward) if exclusion is None else exclusion))
     return w.astype(np.float32)
 
 
@@ -263,15 +266,16 @@ def body_region_of_points(mesh: MeshArrays, points_mm, up=(0.0, 0.0, 1.0),
     return [str(r) for r in out]
 
 
-def placement_weights(mesh: MeshArrays, placement: str, exclude_lips_nails: bool = True) -> np.ndarray:
+def placement_weights(mesh: MeshArrays, placement: str, exclude_lips_nails: bool = True,
+                      exclusion: np.ndarray | None = None) -> np.ndarray:
     """(V,) weights for ``placement`` in {"sun", "weights", "all"}.
 
     "sun" is :func:`sun_exposure` (without the lips and nails unless ``exclude_lips_nails`` is
-    False); "weights" uses ``mesh.vertex_weights`` (a vertex group); "all" is uniform over the
-    skin.
+    False; ``exclusion``, a precomputed :func:`lips_and_nails`, is passed on); "weights" uses
+    ``mesh.vertex_weights`` (a vertex group); "all" is uniform over the skin.
     """
     if placement == "sun":
-        return sun_exposure(mesh, exclude_lips_nails=exclude_lips_nails)
+        return sun_exposure(mesh, exclude_lips_nails=exclude_lips_nails, exclusion=exclusion)
     if placement == "all":
         return np.ones(mesh.positions_mm.shape[0], np.float32)
     if placement == "weights":

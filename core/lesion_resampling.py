@@ -4,7 +4,9 @@ Only the triangles near a cluster (KD-tree on centroids, connected to the seeds'
 rasterised; every texel whose 3-D point lies in the patch and whose normal agrees with the patch
 normal samples M bilinearly (thesis §5.2, "mapping the scale of the simulation results"). A
 lesion therefore continues across UV seams, and UV stretch does not change its size in mm.
-Where patches overlap, :func:`merge_clusters` keeps the stronger deviation from M_d.
+Where patches overlap, :func:`merge_clusters` keeps the stronger deviation from M_d. A
+per-vertex exclusion (the lips and nails, :func:`core.lesion_placement.lips_and_nails`) is
+carried to the same texels (:func:`texel_exclusion`) for the compositing to fade the lesion over.
 """
 from __future__ import annotations
 
@@ -14,9 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .lesion_clusters import Cluster, patch_coords
-from .surface_texels import MeshArrays, TexelSamples, rasterize, vertex_normals
+from .surface_texels import MeshArrays, TexelSamples, _interpolate, rasterize, vertex_normals
 
-__all__ = ["SurfaceGeometry", "resample_cluster", "merge_clusters"]
+__all__ = ["SurfaceGeometry", "resample_cluster", "merge_clusters", "texel_exclusion"]
 
 
 @dataclass
@@ -73,8 +75,38 @@ class SurfaceGeometry:
         return np.flatnonzero((b[:, 1] >= r0) & (b[:, 0] < r1) & (b[:, 3] >= c0) & (b[:, 2] < c1))
 
 
+def texel_exclusion(mesh: MeshArrays, triangle: np.ndarray, bary: np.ndarray,
+                    vertex_exclusion: np.ndarray) -> np.ndarray:
+    """(K,) float32 in [0, 1]: a per-vertex exclusion weight at texels, linear in each triangle.
+
+    The same barycentric interpolation the rasteriser uses for the texels' 3-D points and
+    normals (:func:`core.surface_texels.rasterize`), so the weight is smooth across triangles
+    and seams. Values within 1e-6 of 0 or 1 are snapped there: barycentrics in float32 do not
+    sum to exactly 1, and a texel whose three corners are all excluded must get exactly 1.
+
+    Parameters
+    ----------
+    mesh : MeshArrays
+    triangle : (K,) int triangle of each texel; bary : (K, 3) its barycentrics
+        (:class:`core.surface_texels.TexelSamples`).
+    vertex_exclusion : (V,) float in [0, 1]
+        E.g. :func:`core.lesion_placement.lips_and_nails`: 1 where lesions must not show.
+    """
+    ex = np.asarray(vertex_exclusion, dtype=np.float32)
+    if ex.shape != (mesh.positions_mm.shape[0],):
+        raise ValueError(f"vertex_exclusion must have shape (V,) = ({mesh.positions_mm.shape[0]},), got {ex.shape}")
+    tri = np.asarray(triangle, dtype=np.int64)
+    if tri.size == 0:
+        return np.zeros(0, np.float32)
+    val = _interpolate(ex[:, None], mesh.triangles[tri], np.asarray(bary, np.float32))[:, 0]
+    val = np.clip(val, 0.0, 1.0)
+    val[val < 1e-6] = 0.0
+    val[val > 1.0 - 1e-6] = 1.0
+    return val.astype(np.float32)
+
+
 def resample_cluster(geo: SurfaceGeometry, cl: Cluster, M: np.ndarray, M_d: float,
-                     normal_agreement: float):
+                     normal_agreement: float, vertex_exclusion: np.ndarray | None = None):
     """Texels of the cluster's patch and their M (bilinear, thesis §5.2), healthy dropped.
 
     Parameters
@@ -87,13 +119,17 @@ def resample_cluster(geo: SurfaceGeometry, cl: Cluster, M: np.ndarray, M_d: floa
         Healthy M.
     normal_agreement : float in [-1, 1]
         ``LesionSettings.normal_agreement``.
+    vertex_exclusion : (V,) float in [0, 1], optional
+        Per-vertex exclusion (:func:`texel_exclusion`) to carry to the returned texels.
 
     Returns
     -------
     flat : (K,) int64 flat texel indices; mval : (K,) float32 M there;
     local_id : (K,) int64 region label of each texel in the grid; tmm : float median mm per
     texel (0 when no texel); clipped : bool, the lesion reached the patch edge;
-    region_mm : equal-area diameter in mm of each region label.
+    region_mm : equal-area diameter in mm of each region label;
+    exclusion : (K,) float32 :func:`texel_exclusion` at the texels, or None without
+    ``vertex_exclusion``.
     """
     from scipy import ndimage
     from scipy.ndimage import gaussian_filter
@@ -108,7 +144,7 @@ def resample_cluster(geo: SurfaceGeometry, cl: Cluster, M: np.ndarray, M_d: floa
     keep = (r3 <= cl.radius_mm) & (s.normals @ cl.normal >= normal_agreement)
     if not keep.any():
         return (np.zeros(0, np.int64), np.zeros(0, np.float32), np.zeros(0, np.int64), 0.0, False,
-                np.zeros(1))
+                np.zeros(1), None if vertex_exclusion is None else np.zeros(0, np.float32))
     pts = s.points_mm[keep]; flat = s.flat[keep]
     tmm = float(np.median(s.mm_per_texel[keep]))
     e = 1.0 / cl.spec.mm_per_element
@@ -144,22 +180,34 @@ def resample_cluster(geo: SurfaceGeometry, cl: Cluster, M: np.ndarray, M_d: floa
     # equal-area diameter (mm) of each region, core.growth's threshold (M_d ± 10 %)
     area = np.bincount(labels[np.abs(dev) > 0.1 * M_d], minlength=int(labels.max()) + 1)
     region_mm = 2.0 * np.sqrt(area / math.pi) * cl.spec.mm_per_element
+    excl = None
+    if vertex_exclusion is not None:
+        sel = np.flatnonzero(keep)[lesion]
+        excl = texel_exclusion(geo.mesh, s.triangle[sel], s.bary[sel], vertex_exclusion)
     return (flat[lesion], (np.float32(M_d) + val[lesion]).astype(np.float32),
-            labels[rr_i, cc_i].astype(np.int64), tmm, clipped, region_mm)
+            labels[rr_i, cc_i].astype(np.int64), tmm, clipped, region_mm, excl)
 
 
-def merge_clusters(flat_parts: list, m_parts: list, id_parts: list, M_d: float):
+def merge_clusters(flat_parts: list, m_parts: list, id_parts: list, M_d: float,
+                   exclusion_parts: list | None = None):
     """One value per texel from the clusters' resampled texels: where patches overlap, the
     stronger deviation from M_d wins.
 
-    Returns ``(flat, mval, ids)``: sorted unique flat texel indices, their M and lesion ids.
+    Returns ``(flat, mval, ids)``: sorted unique flat texel indices, their M and lesion ids;
+    with ``exclusion_parts`` (the clusters' :func:`texel_exclusion`), ``(flat, mval, ids,
+    exclusion)``.
     """
     flat = np.concatenate(flat_parts) if flat_parts else np.zeros(0, np.int64)
     mval = np.concatenate(m_parts) if m_parts else np.zeros(0, np.float32)
     ids = np.concatenate(id_parts) if id_parts else np.zeros(0, np.int32)
+    excl = None
+    if exclusion_parts is not None:
+        excl = np.concatenate(exclusion_parts) if exclusion_parts else np.zeros(0, np.float32)
     if flat.size:
         order = np.lexsort((-np.abs(mval - M_d), flat))
         flat, mval, ids = flat[order], mval[order], ids[order]
         first = np.ones(flat.size, bool); first[1:] = flat[1:] != flat[:-1]
         flat, mval, ids = flat[first], mval[first], ids[first]
-    return flat, mval, ids
+        if excl is not None:
+            excl = excl[order][first]
+    return (flat, mval, ids) if excl is None else (flat, mval, ids, excl)

@@ -27,7 +27,10 @@ operators; :func:`texture_lesions`, in one call); each step is a module of its o
 5. **Colour** (thesis §5.3, :mod:`core.lesion_compositing`): ``apply_density`` on the affected
    texels only, with one M_max for all lesions; ``strength`` scales the change, and
    ``darkness_variation`` gives each visible lesion its own shade (neighbouring age spots
-   differ in darkness, small ones are paler).
+   differ in darkness, small ones are paler). With sun placement and ``exclude_lips_nails``,
+   colour change and M fade to nothing over the lips and nails (the per-vertex
+   :func:`~core.lesion_placement.lips_and_nails` weight at the texels), so a spot seeded next
+   to them does not spread onto them.
 6. **Padding** (:mod:`core.island_padding`, through :mod:`core.lesion_compositing`) around the
    changed texels only.
 
@@ -44,8 +47,8 @@ import numpy as np
 
 from .lesion_clusters import plan_clusters
 from .lesion_compositing import colour_texels, lesion_shades, pad_changed
-from .lesion_placement import (body_region_of_points, eligible_area_mm2, placement_weights,
-                               sample_sites, sites_from_points, sun_exposure)
+from .lesion_placement import (body_region_of_points, eligible_area_mm2, lips_and_nails,
+                               placement_weights, sample_sites, sites_from_points, sun_exposure)
 from .lesion_resampling import SurfaceGeometry, merge_clusters, resample_cluster
 from .lesion_settings import LesionSettings, PatchSpec, TextureResult
 from .lesion_simulation import (PresetSimulator, colour_variation_term, extra_steps,
@@ -149,17 +152,22 @@ class LesionJob:
         auto_region = st.elements_per_mm is None and st.body_region == "auto"
         epm = (float(st.elements_per_mm) if st.elements_per_mm is not None
                else _elements_per_mm(None if auto_region else st.body_region))
+        exclusion = None     # (V,) lips and nails: lesions fade to nothing over them (step 5)
         if st.placement == "points":
             sites = sites_from_points(mesh, st.points_mm)
             eligible = float("nan")
             count = len(sites)
         else:
-            w = placement_weights(mesh, st.placement, exclude_lips_nails=st.exclude_lips_nails)
+            if st.placement == "sun" and st.exclude_lips_nails:
+                exclusion = lips_and_nails(mesh)
+            w = placement_weights(mesh, st.placement, exclude_lips_nails=st.exclude_lips_nails,
+                                  exclusion=exclusion)
             eligible = eligible_area_mm2(mesh, w)
             if st.placement == "sun" and eligible < 0.005 * eligible_area_mm2(mesh, np.ones_like(w)):
                 # not a whole standing body (a head, a hand): judge by orientation alone
                 w = sun_exposure(mesh, regions=False)
                 eligible = eligible_area_mm2(mesh, w)
+                exclusion = None     # the body reading that finds lips and nails does not apply
                 warnings.append("mesh does not look like a standing body: sun exposure judged "
                                 "by skin orientation only (facing up or forward)")
             count = st.count
@@ -169,6 +177,8 @@ class LesionJob:
             if len(sites) < count:
                 warnings.append(f"placed {len(sites)} of {count} lesions: not enough eligible skin "
                                 f"for min_spacing_mm = {st.min_spacing_mm}")
+        if exclusion is not None and not exclusion.any():
+            exclusion = None
         n = len(sites)
         rng = np.random.default_rng([st.seed, 0x5EED])
         lo, hi = st.diameter_mm
@@ -184,6 +194,7 @@ class LesionJob:
         # 2–4. simulate and resample each cluster -------------------------------------------
         M_d = float(sim.M_d)
         flat_parts, m_parts, id_parts, size_parts = [], [], [], []
+        excl_parts = None if exclusion is None else []
         steps_run: list[int] = []
         next_id = 1
         texel_mm: list[float] = []
@@ -217,12 +228,14 @@ class LesionJob:
             timings["simulation"] += time.perf_counter() - t0
             done_work += work
             t0 = time.perf_counter()
-            flat, mval, local_id, tmm, clipped, region_mm = resample_cluster(
-                geo, cl, field_M, M_d, st.normal_agreement)
+            flat, mval, local_id, tmm, clipped, region_mm, excl = resample_cluster(
+                geo, cl, field_M, M_d, st.normal_agreement, vertex_exclusion=exclusion)
             if clipped:
                 warnings.append(f"cluster {ci + 1} grew to the edge of its patch and was faded "
                                 f"there (more steps than its diameter needs?)")
             flat_parts.append(flat); m_parts.append(mval)
+            if excl_parts is not None:
+                excl_parts.append(excl)
             if local_id.size:
                 used, local_id = np.unique(local_id, return_inverse=True)
                 id_parts.append((next_id + local_id.ravel()).astype(np.int32))
@@ -241,7 +254,9 @@ class LesionJob:
 
         # merge clusters: where patches overlap, the stronger deviation from M_d wins
         t0 = time.perf_counter()
-        flat, mval, ids = merge_clusters(flat_parts, m_parts, id_parts, M_d)
+        merged = merge_clusters(flat_parts, m_parts, id_parts, M_d, exclusion_parts=excl_parts)
+        flat, mval, ids = merged[:3]
+        excl = merged[3] if excl_parts is not None else None
         timings["rasterisation"] += time.perf_counter() - t0
 
         # 5. colour -------------------------------------------------------------------------
@@ -254,7 +269,7 @@ class LesionJob:
         t0 = time.perf_counter()
         sizes = np.concatenate(size_parts) if size_parts else np.zeros(0)
         M_max = colour_texels(rgb, density, lesion_id, footprint, flat, mval, ids, sizes,
-                              sim.colour, self.encoding, st, M_d)
+                              sim.colour, self.encoding, st, M_d, exclusion=excl)
         timings["colour"] += time.perf_counter() - t0
         yield 0.93
 

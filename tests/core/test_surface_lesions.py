@@ -461,3 +461,97 @@ def test_model_lesion_size_holds_when_shape_controls_change(irregularity, colour
     measured = 2 * np.sqrt(np.count_nonzero(res.density > 66.0) / np.pi) * mm_per_texel
     assert measured == pytest.approx(12.0, rel=0.15)
     assert not res.report["warnings"]
+
+
+# --- lesions fade over the lips and nails ---------------------------------------------------
+# Seeds never land on the lips or fingertips (test_lesion_placement), but a spot seeded next to
+# them must not spread onto them either. To compare runs with and without the exclusion on the
+# *same* seed, sun placement's random draw is replaced by one fixed site next to the region.
+# The excluded texels are found independently: the lips from the coordinate boxes and the
+# nails from MakeHuman's tip joints used in test_lesion_placement, and, for the blend, texels
+# of triangles whose corners are all fully excluded / all untouched by lips_and_nails.
+
+FINGER_SEED = (473.2, -298.9, 144.2)   # left middle finger, 15 mm from its tip joint (sun weight 0.2)
+LIP_SEED = (0.0, -155.8, 677.2)        # philtrum, 5 mm above the upper vermilion
+SIZE = 2048
+
+
+@pytest.fixture(scope="module")
+def body_texels():
+    from core.lesion_placement import lips_and_nails
+    body = makehuman_body()
+    tm = build_texel_map(body, (SIZE, SIZE))
+    ex = lips_and_nails(body)
+    corners = ex[body.triangles[np.maximum(tm.triangle, 0)]]         # (H, W, 3)
+    full = tm.covered & (corners == 1.0).all(axis=2)
+    clear = tm.covered & (corners == 0.0).all(axis=2)
+    return body, tm, full, clear
+
+
+def _fixed_sun_site(monkeypatch, point):
+    import core.surface_lesions as sl
+    monkeypatch.setattr(sl, "sample_sites",
+                        lambda mesh, w, count, **kw: sl.sites_from_points(mesh, [point]))
+
+
+def _landmark_texels(tm, which):
+    from tests.core.surface_meshes import makehuman_joints
+    p = tm.points_mm
+    if which == "finger":                     # within 8 mm of the middle fingertip joint
+        return tm.covered & (np.linalg.norm(p - makehuman_joints()["l-finger-3-4"], axis=2) < 8.0)
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]  # upper vermilion (test_lesion_placement's box)
+    return tm.covered & (y < -150) & (np.abs(x) <= 5) & (z >= 662) & (z <= 669)
+
+
+@pytest.mark.parametrize("seed_point, which", [(FINGER_SEED, "finger"), (LIP_SEED, "lips")])
+def test_a_spot_next_to_the_nails_or_lips_fades_to_nothing_over_them(monkeypatch, body_texels,
+                                                                     seed_point, which):
+    body, tm, full, clear = body_texels
+    base = flat_base(SIZE)
+    base[..., 1] += np.linspace(0, 0.1, SIZE, dtype=np.float32)[None, :]
+    keep = base.copy()
+    _fixed_sun_site(monkeypatch, seed_point)
+    st = dict(count=1, diameter_mm=(20.0, 20.0))
+    on = _run(body, SIZE, LesionSettings(**st), base=base)
+    off = _run(body, SIZE, LesionSettings(exclude_lips_nails=False, **st), base=base)
+    np.testing.assert_array_equal(base, keep)                         # input untouched
+    near = np.linalg.norm(tm.points_mm - np.asarray(seed_point), axis=2) < 12.0
+    region = full & near
+    landmark = _landmark_texels(tm, which)
+    # without the exclusion the spot reaches well into the lips / the nail
+    for sel in (region, landmark):
+        assert np.count_nonzero(off.density[sel] > 100.0) > 15
+        assert np.count_nonzero(np.any(off.rgb[sel] != base[sel], axis=1)) > 15
+    # with it: where lips_and_nails is 1, no colour change, healthy M and no lesion id
+    np.testing.assert_array_equal(on.rgb[region], base[region])
+    assert (on.density[region] == np.float32(60.0)).all()
+    assert (on.lesion_id[region] == 0).all() and not on.footprint[region].any()
+    # on the independently found lips / fingertip (a few texels there are in the rule's blend
+    # zone, excluded to > 98 %): under 1 % of the change without the exclusion
+    assert (on.density[landmark] - 60.0 <= 0.01 * (off.density[landmark] - 60.0) + 1e-4).all()
+    assert (np.abs(on.rgb[landmark] - base[landmark]).sum(1)
+            <= 0.01 * np.abs(off.rgb[landmark] - base[landmark]).sum(1) + 1e-6).all()
+    # on skin the exclusion does not touch, the spot is bit for bit the one without it
+    assert np.count_nonzero(clear & (off.density > 100.0)) > 50
+    for a, b in ((on.rgb, off.rgb), (on.density, off.density), (on.lesion_id, off.lesion_id)):
+        np.testing.assert_array_equal(a[clear], b[clear])
+    # in between it fades: colour change and M deviation shrink together, not cut off
+    blend = tm.covered & ~full & ~clear & (off.density > 100.0)
+    dev_on, dev_off = on.density[blend] - 60.0, off.density[blend] - 60.0
+    assert blend.sum() > 10
+    assert (dev_on <= dev_off + 1e-3).all()
+    assert np.count_nonzero((dev_on > 1.0) & (dev_on < 0.9 * dev_off)) > 5
+    d_on = np.abs(on.rgb[blend] - base[blend]).sum(axis=1)
+    d_off = np.abs(off.rgb[blend] - base[blend]).sum(axis=1)
+    assert (d_on <= d_off + 1e-5).all()
+
+
+def test_given_points_are_not_faded_over_the_nails(monkeypatch, body_texels):
+    """Placement other than sun keeps the whole spot: a point the user put there is meant."""
+    body, tm, full, _ = body_texels
+    _fixed_sun_site(monkeypatch, FINGER_SEED)
+    points = _run(body, SIZE, _points(FINGER_SEED, d=(20.0, 20.0)))
+    off = _run(body, SIZE, LesionSettings(count=1, exclude_lips_nails=False, diameter_mm=(20.0, 20.0)))
+    assert np.count_nonzero(full & (points.density > 100.0)) > 20
+    for a, b in ((points.rgb, off.rgb), (points.density, off.density)):
+        np.testing.assert_array_equal(a, b)
