@@ -168,7 +168,9 @@ class CoefficientFolding:
         probe = self._own_terms(k, (0, 1, 0, 1))
         out = []
         for x, outside in zip(probe, (1.0, 0.0, 0.0)):
-            if isinstance(x, np.ndarray):
+            # an array wherever _padded makes one: per-element values, or a mask (whose
+            # outside elements take ``outside``, so that they keep their state)
+            if x is not None and (isinstance(x, np.ndarray) or self.mask is not None):
                 a = np.empty((H + 2, W + 2), F32)   # pages are touched only where filled
                 self._lazy.setdefault(k, []).append((len(out), a, outside))
                 x = a

@@ -303,3 +303,18 @@ def test_correlated_terms_are_drawn_only_where_lesions_are_and_give_dense_bits(m
     assert fields_equal(s, d)
     assert (d.F > 1).sum() > 200 and (d.B > 0.01).sum() > 4
     assert job._filled.mean() < 0.35          # coefficients computed on a third of the grid at most
+
+
+def test_masked_islands_stay_apart_with_a_constant_D_and_per_element_growth():
+    # F's coefficients are made box by box when one of its terms is per element (G_f here);
+    # a constant D_f must still be 0 outside the mask, as in the whole-grid folding, or
+    # F leaks into the masked-out columns and the other island
+    p = ModelParams().with_overrides({**QUIET, "D_f": 0.1, "G_f": {"kind": "uniform", "low": 0.05, "high": 0.2}})
+    mask = np.ones((60, 60), bool)
+    mask[:, 30:32] = False
+    seeds = [Seed("F", 30, 26, 0.01)]
+    d = run(p, (60, 60), 150, seed=1, seeds=seeds, mask=mask, mode="dense")
+    s = run(p, (60, 60), 150, seed=1, seeds=seeds, mask=mask, mode="sparse")
+    assert fields_equal(d, s)
+    assert d.F[:, :30].max() > 1.0                       # the lesion grows on its island
+    assert d.F[~mask].max() == 0.0 and d.F[:, 32:].max() == 0.0
