@@ -33,6 +33,12 @@ class ActiveTiles:
         rs, cs = np.arange(0, a.shape[0], TILE), np.arange(0, a.shape[1], TILE)
         return np.logical_or.reduceat(np.logical_or.reduceat(a, rs, axis=0), cs, axis=1)
 
+    def _mark_tiles(self, active: np.ndarray, r0: int, c0: int, a: np.ndarray) -> None:
+        """OR into ``active`` the tiles holding a non-zero element of ``a``, the elements of a
+        tile-aligned box whose first element is (r0, c0)."""
+        t = self._tile_any(a)
+        active[r0 // TILE:r0 // TILE + t.shape[0], c0 // TILE:c0 // TILE + t.shape[1]] |= t
+
     def _nonzero_elements(self, box=None) -> np.ndarray:
         H, W = self.shape
         r0, r1, c0, c1 = box or (0, H, 0, W)

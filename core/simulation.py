@@ -319,8 +319,7 @@ class SimulationJob(CoefficientFolding, ActiveTiles):
                 rs, cs, _ = seed_window(s, self.shape)
                 box = (rs.start // TILE * TILE, min(-(-rs.stop // TILE) * TILE, H),
                        cs.start // TILE * TILE, min(-(-cs.stop // TILE) * TILE, W))
-                t = self._tile_any(self._nonzero_elements(box))
-                nz[box[0] // TILE:box[0] // TILE + t.shape[0], box[2] // TILE:box[2] // TILE + t.shape[1]] |= t
+                self._mark_tiles(nz, box[0], box[2], self._nonzero_elements(box))
         else:
             nz = self._tiles_of(self._nonzero_elements())
         self._active = nz | self._forced_tiles
@@ -458,9 +457,7 @@ class SimulationJob(CoefficientFolding, ActiveTiles):
                 if (patch.fl_sums < FINITE_BITS).all():
                     if not tiles:
                         continue
-                    big = patch.fl_any.reshape(patch.h + 2, patch.W2)
-                    tt = self._tile_any(big[1:-1, 1:-1])
-                    active[r0 // TILE:r0 // TILE + tt.shape[0], c0 // TILE:c0 // TILE + tt.shape[1]] |= tt
+                    self._mark_tiles(active, r0, c0, patch.fl_any.reshape(patch.h + 2, patch.W2)[1:-1, 1:-1])
                     continue
             if patch.thr is None:
                 patch.thr = np.repeat(np.array(patch.fl_thr, F32), patch.L)
@@ -481,8 +478,7 @@ class SimulationJob(CoefficientFolding, ActiveTiles):
                 continue
             big = keep.reshape(patch.K, patch.L)[:, :(patch.h + 2) * patch.W2] \
                 .reshape(patch.K, patch.h + 2, patch.W2).any(axis=0)
-            tt = self._tile_any(big[1:-1, 1:-1])
-            active[r0 // TILE:r0 // TILE + tt.shape[0], c0 // TILE:c0 // TILE + tt.shape[1]] |= tt
+            self._mark_tiles(active, r0, c0, big[1:-1, 1:-1])
         self._active = active | self._forced_tiles
 
     def _thresholds(self, keys) -> list:
