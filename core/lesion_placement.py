@@ -102,15 +102,10 @@ def sun_exposure(mesh: MeshArrays, up=(0.0, 0.0, 1.0), forward=(0.0, -1.0, 0.0),
     n = vertex_normals(mesh)
     if not regions:
         return np.clip(np.maximum(n @ up, n @ fwd), 0.0, 1.0).astype(np.float32)
-    z = p @ up
-    h = (z - z.min()) / max(np.ptp(z), 1e-9)
-    lat = p @ side
-    centre = 0.5 * (lat.min() + lat.max())
-    d = np.abs(lat - centre)
+    z, h, lat, centre, d, r = _body_coordinates(p, up, side)
     upper = h >= 0.45
-    reach = d[upper].max() if upper.any() else d.max()
     head = _smoothstep(h, 0.86, 0.88)
-    arms = _smoothstep(d / max(reach, 1e-9), 0.52, 0.62) * upper * (1.0 - head)
+    arms = _smoothstep(r, 0.52, 0.62) * upper * (1.0 - head)
     nu, nf, ns = n @ up, n @ fwd, n @ side
     outward = ns * np.sign(lat - centre)
     face_w = np.clip(np.maximum.reduce([nu, nf, 0.6 * np.abs(ns)]), 0.0, 1.0)
@@ -121,6 +116,23 @@ def sun_exposure(mesh: MeshArrays, up=(0.0, 0.0, 1.0), forward=(0.0, -1.0, 0.0),
     if exclude_lips_nails:
         w = w * (1.0 - (lips_and_nails(mesh, up, forward) if exclusion is None else exclusion))
     return w.astype(np.float32)
+
+
+def _body_coordinates(p: np.ndarray, up: np.ndarray, side: np.ndarray) -> tuple:
+    """The body-region coordinates of :func:`sun_exposure` (module docstring), per vertex.
+
+    Returns ``(z, h, lat, centre, d, r)``: height along ``up``, height fraction in the
+    bounding box, lateral coordinate, the body's mid-line, distance from it, and that
+    distance as a fraction of the arm reach (the largest distance above mid-height).
+    """
+    z = p @ up
+    h = (z - z.min()) / max(np.ptp(z), 1e-9)
+    lat = p @ side
+    centre = 0.5 * (lat.min() + lat.max())
+    d = np.abs(lat - centre)
+    upper = h >= 0.45
+    reach = d[upper].max() if upper.any() else d.max()
+    return z, h, lat, centre, d, d / max(reach, 1e-9)
 
 
 def _edges(mesh: MeshArrays) -> np.ndarray:
@@ -202,15 +214,9 @@ def lips_and_nails(mesh: MeshArrays, up=(0.0, 0.0, 1.0), forward=(0.0, -1.0, 0.0
     if p.shape[0] == 0:
         return out.astype(np.float32)
     n = vertex_normals(mesh)
-    z = p @ up
-    height = max(np.ptp(z), 1e-9)
-    s = height / 1666.0                       # lengths below are for the 1.67 m sample body
-    h = (z - z.min()) / height
-    lat = p @ side
-    centre = 0.5 * (lat.min() + lat.max())
-    d = np.abs(lat - centre)
+    z, h, lat, centre, d, r = _body_coordinates(p, up, side)
+    s = max(np.ptp(z), 1e-9) / 1666.0        # lengths below are for the 1.67 m sample body
     upper = h >= 0.45
-    r = d / max(d[upper].max() if upper.any() else d.max(), 1e-9)
     e = _edges(mesh)
 
     arm = upper & (r >= 0.52) & (h < 0.86)
