@@ -7,7 +7,7 @@ half between 0 and 0.03") and the mutation terms P_nb, P_nf as sparse ("1 in
 These functions turn a :class:`~core.params.TermSpec` into numbers, seeded.
 
 A term with ``correlation`` > 0 draws the same per-element distribution from a
-spatially correlated field instead (:func:`correlated_uniform`): the thesis
+spatially correlated field instead (:class:`CorrelatedNoise`): the thesis
 varies G_f for colour variation (§4.4, Fig. 4.2) and D_f for irregular borders
 (§4.4, Fig. 4.3); correlated variation gives patches and lobes a few elements
 across rather than per-element speckle and lattice crosses (project science
@@ -19,7 +19,7 @@ import numpy as np
 
 from .params import TermSpec
 
-__all__ = ["sample_term", "sample_sparse_events", "correlated_uniform", "CorrelatedNoise", "CorrelatedTerm"]
+__all__ = ["sample_term", "sample_sparse_events", "CorrelatedNoise", "CorrelatedTerm"]
 
 
 def sample_term(spec: TermSpec, shape: tuple[int, int], rng: np.random.Generator,
@@ -51,7 +51,7 @@ def sample_term(spec: TermSpec, shape: tuple[int, int], rng: np.random.Generator
             raise ValueError(f"{key}.array has shape {a.shape}, the grid is {tuple(shape)}")
         return a
     if spec.correlation > 0 and spec.kind in ("uniform", "bimodal"):
-        return _sample_correlated(spec, shape, rng)
+        return CorrelatedTerm(spec, shape, rng).whole()
     if spec.kind == "uniform":
         u = rng.random(shape, dtype=np.float32)          # drawn in float32: half the work
         u *= np.float32(spec.high - spec.low)
@@ -202,32 +202,6 @@ class CorrelatedNoise:
         return ndtr(v)
 
 
-def correlated_uniform(shape: tuple[int, int], length: float, rng: np.random.Generator,
-                       cell: float = 1.0) -> np.ndarray:
-    """A spatially correlated field whose value in every element is U(0, 1) (whole grid).
-
-    See :class:`CorrelatedNoise`; only one integer is drawn from ``rng`` (the noise key).
-
-    Parameters
-    ----------
-    shape : (H, W)
-        Grid shape in elements.
-    length : float
-        Correlation length (kernel σ) in elements, > 0.
-    rng : numpy.random.Generator
-        Source of the noise key.
-    cell : float
-        Edge of a noise-lattice cell in elements, > 0.
-
-    Returns
-    -------
-    ndarray (H, W) float64 in (0, 1)
-    """
-    key = int(rng.integers(0, 2 ** 63, dtype=np.int64))
-    H, W = int(shape[0]), int(shape[1])
-    return CorrelatedNoise((H, W), length, key, cell).window(0, H, 0, W)
-
-
 class CorrelatedTerm:
     """A uniform or bimodal term drawn from correlated fields, evaluated window by window.
 
@@ -256,11 +230,6 @@ class CorrelatedTerm:
 
     def whole(self) -> np.ndarray:
         return self.window(0, self.shape[0], 0, self.shape[1])
-
-
-def _sample_correlated(spec: TermSpec, shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
-    """A uniform or bimodal term drawn from correlated fields (same per-element law)."""
-    return CorrelatedTerm(spec, shape, rng).whole()
 
 
 def sample_sparse_events(spec: TermSpec, n_elements: int,

@@ -56,7 +56,7 @@ class TermSpec:
         field (1: one noise value per element). :meth:`ModelParams.rescaled`
         divides it by ``k`` too, so the noise stays on the thesis' grid and a
         seed gives the same field in mm at every element scale
-        (:func:`core.fields.correlated_uniform`). Unused when ``correlation`` is 0.
+        (:class:`core.fields.CorrelatedNoise`). Unused when ``correlation`` is 0.
     """
 
     kind: Literal["constant", "uniform", "bimodal", "sparse", "array"] = "constant"
