@@ -87,7 +87,7 @@ def bench_dense(n: int = 1024, repeats: int = 3, threads: int | None = None) -> 
     steps = max(20, int(2e8 // (n * n)))
     counts = sorted({_threads_arg(threads), 1}, reverse=True)
     best = {t: [float("inf"), float("inf")] for t in counts}
-    used, res = 1, None
+    used, workers, res = 1, "-", None
     for _ in range(repeats):
         for t_req in counts:
             # like the reference, time the stepping only: fields and the compiled update are
@@ -96,6 +96,7 @@ def bench_dense(n: int = 1024, repeats: int = 3, threads: int | None = None) -> 
             j.advance(0.0)
             if t_req == counts[0]:
                 used = j._dense_patch.threads
+                workers = "processes" if j._dense_patch.procs else "threads" if used > 1 else "-"
             t, c = time.perf_counter(), time.process_time()
             j.advance(1e9)
             best[t_req][0] = min(best[t_req][0], time.perf_counter() - t)
@@ -105,7 +106,7 @@ def bench_dense(n: int = 1024, repeats: int = 3, threads: int | None = None) -> 
     return {f"dense_{n}_ns_per_element_step": ns(best[counts[0]][0]),
             f"dense_{n}_cpu_ns_per_element_step": ns(best[counts[0]][1]),
             f"dense_{n}_1thread_ns_per_element_step": ns(best[1][0]),
-            "dense_threads": used, "dense_steps": steps, "dense_populations": res.stats["populations_stepped"]}
+            "dense_threads": used, "dense_workers": workers, "dense_steps": steps, "dense_populations": res.stats["populations_stepped"]}
 
 
 def bench_sparse(n: int = 2048, steps: int = 120, lesions: int = 10, preset: str = "validation",
@@ -187,7 +188,7 @@ def bench_rounds(n: int, rounds: int, threads: int | None = None) -> dict:
     return {f"rounds_dense_{n}_ns_per_element_step": ours, f"rounds_dense_{n}_1thread_ns_per_element_step": ours1,
             f"rounds_reference_{n}_ns_per_element_step": ref,
             "rounds_dense_vs_reference": ratio, "rounds_dense_1thread_vs_reference": ratio1,
-            "rounds_dense_threads": dd["dense_threads"],
+            "rounds_dense_threads": dd["dense_threads"], "rounds_dense_workers": dd["dense_workers"],
             f"rounds_median_dense_{n}_ns_per_element_step": float(np.median(ours)),
             f"rounds_median_dense_{n}_1thread_ns_per_element_step": float(np.median(ours1)),
             f"rounds_median_reference_{n}_ns_per_element_step": float(np.median(ref)),

@@ -533,6 +533,8 @@ class SimulationJob(CoefficientFolding, ActiveTiles):
         if self._workers is not None:
             self._workers.close()
             self._workers = None
+        if self._dense_patch is not None:
+            self._dense_patch.close()
 
     def _apply_seeds_to_deviations(self) -> None:
         """apply_seeds on the healthy state, written straight into the deviation arrays."""

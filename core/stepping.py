@@ -15,8 +15,14 @@ still gets the same float32 operations, so the bits do not depend on the thread 
 from __future__ import annotations
 
 import math
+import mmap
+import os
+import pickle
 import queue
+import signal
+import sys
 import threading
+import warnings
 import weakref
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
@@ -27,7 +33,7 @@ if TYPE_CHECKING:
     from .simulation import SimulationJob
 
 __all__ = ["TILE", "FLUSH_EVERY", "SMALL_PATCH", "BLOCK_ELEMENTS", "THREAD_ELEMENTS", "THREAD_BLOCK_ELEMENTS",
-           "THREADED_IN_PLACE", "ALIGN", "BLOCK_FLUSH", "LIMIT", "REACTION_LIMIT", "FIELDS", "F32"]
+           "THREADED_IN_PLACE", "PROCESSES", "ALIGN", "BLOCK_FLUSH", "LIMIT", "REACTION_LIMIT", "FIELDS", "F32"]
 
 TILE = 8             # tile edge for active-region stepping (elements)
 FLUSH_EVERY = 4      # sub-steps between cutoff flushes / active-set updates (< TILE)
@@ -36,6 +42,7 @@ BLOCK_ELEMENTS = 1 << 17   # elements (all fields) per row block of one ufunc ca
 THREAD_ELEMENTS = 1 << 18  # elements (all fields) below which a box is stepped by one thread
 THREAD_BLOCK_ELEMENTS = 1 << 18   # elements (all fields) per row block of a threaded box (about)
 THREADED_IN_PLACE = True   # threaded boxes in place (False: double-buffered)
+PROCESSES = hasattr(os, "fork") and sys.platform.startswith("linux")   # whole grid: forked workers
 ALIGN = 16           # float32 elements per 64 bytes
 BLOCK_FLUSH = True   # cutoff flush block by block in the last sub-step (False: one pass after it)
 LIMIT = {"5-point": 0.25, "9-point": 0.375}  # max D·dt/h² of explicit Euler
@@ -45,6 +52,12 @@ FIELDS = ("M", "N", "W", "F", "B")
 F32 = np.float32
 I32 = np.int32
 FINITE_BITS = 0x7F800000   # bits(|x|) below this: x is finite
+
+
+def _forking() -> bool:
+    """Whether a whole-grid patch may step on forked processes: on Linux (``PROCESSES``),
+    and not inside Blender (whose process is not forked)."""
+    return PROCESSES and "bpy" not in sys.modules
 
 
 def _nonzero(x) -> bool:
@@ -63,9 +76,15 @@ def _scalar(x):
     return F32(x) if isinstance(x, float) else x
 
 
-def _aligned(n: int, at: int = 0, zero: bool = False) -> np.ndarray:
-    """float32 array of n elements whose element ``at`` lies on a 64-byte boundary."""
-    buf = (np.zeros if zero else np.empty)(n + ALIGN, F32)
+def _aligned(n: int, at: int = 0, zero: bool = False, shared: bool = False, dtype=F32) -> np.ndarray:
+    """float32 array of n elements whose element ``at`` lies on a 64-byte boundary.
+
+    ``shared``: in an anonymous shared mapping (zeroed), which processes forked later
+    see and write as the same memory (:class:`_Forked`)."""
+    if shared:
+        buf = np.frombuffer(mmap.mmap(-1, 4 * (n + ALIGN)), dtype)
+    else:
+        buf = (np.zeros if zero else np.empty)(n + ALIGN, dtype)
     k = (-(buf.ctypes.data // 4) - at) % ALIGN
     return buf[k:k + n]
 
@@ -154,11 +173,145 @@ class _Workers:
         self._finalizer()
 
 
+def _serve(patch: "_Patch", g: int, cmd: int, rep: int) -> None:
+    """Body of a forked worker: step group ``g`` of ``patch`` for each (parity, flush)
+    command read from ``cmd``, answering on ``rep`` with b"\\0" or a pickled exception;
+    return at end of file (the parent closed the pipe, or exited)."""
+    while True:
+        c = os.read(cmd, 2)
+        if len(c) < 2:
+            return
+        try:
+            patch._run_group(g, c[0], bool(c[1]))
+            os.write(rep, b"\0")
+        except BaseException as e:   # handed to the parent, which re-raises it
+            try:
+                msg = pickle.dumps(e)
+            except Exception:
+                msg = pickle.dumps(RuntimeError(repr(e)))
+            os.write(rep, b"\1" + len(msg).to_bytes(8, "little") + msg)
+
+
+_PARENT_FDS: set[int] = set()   # this process' ends of every live worker's pipes
+
+
+def _reap(fds: list, pids: list) -> None:
+    for fd in fds:
+        _PARENT_FDS.discard(fd)
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+    for pid in pids:
+        try:
+            os.waitpid(pid, 0)
+        except ChildProcessError:
+            pass
+    fds.clear()
+    pids.clear()
+
+
+def _read_exactly(fd: int, n: int) -> bytes:
+    out = b""
+    while len(out) < n:
+        b = os.read(fd, n - len(out))
+        if not b:
+            break
+        out += b
+    return out
+
+
+class _Forked:
+    """Worker processes, forked from the caller, for groups 1..n of a whole-grid patch.
+
+    A forked child sees the patch's compiled ufunc calls at the same addresses; the
+    memory both sides write (the state, the saved rows around each group, the flush
+    results) lies in shared mappings (``_aligned(shared=True)``), the rest is the
+    child's own copy. Processes share no GIL: every ufunc call of the step runs in
+    parallel (threads hand the GIL over at each call, which on small virtual machines
+    costs most of the second thread's gain). Each step, :meth:`run` writes
+    (parity, flush) to every child, runs group 0 itself and waits for every child's
+    answer; an exception raised in a child is re-raised in the caller once all are done.
+    :meth:`close` (also run when the object is garbage collected) closes the pipes,
+    which ends the children, and waits for them.
+    """
+
+    def __init__(self, patch: "_Patch") -> None:
+        self.pids: list[int] = []
+        self._cmd: list[int] = []
+        self._rep: list[int] = []
+        fds: list[int] = []
+        self._finalizer = weakref.finalize(self, _reap, fds, self.pids)
+        for g in range(1, patch.threads):
+            cr, cw = os.pipe()
+            rr, rw = os.pipe()
+            with warnings.catch_warnings():   # Python ≥ 3.12 warns about fork with threads running
+                warnings.simplefilter("ignore", DeprecationWarning)
+                pid = os.fork()
+            if pid == 0:                      # the child: serve, then leave without clean-up
+                code = 0
+                try:
+                    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent handles Ctrl-C
+                    for fd in list(_PARENT_FDS) + [cw, rr]:   # other workers see their
+                        os.close(fd)                           # parent's pipe close
+                    _serve(patch, g, cr, rw)
+                except BaseException:
+                    code = 1
+                finally:
+                    os._exit(code)
+            os.close(cr)
+            os.close(rw)
+            fds += [cw, rr]
+            _PARENT_FDS.update((cw, rr))
+            self.pids.append(pid)
+            self._cmd.append(cw)
+            self._rep.append(rr)
+
+    def run(self, parity: int, flush: bool, first: Callable[[], None]) -> None:
+        """Group g ≥ 1 on child g, ``first()`` (group 0) here; re-raise the first error."""
+        if not self._finalizer.alive:
+            raise RuntimeError("the stepping worker processes are closed")
+        c = bytes((parity, int(flush)))
+        sent, died = [], []
+        for pid, cmd, rep in zip(self.pids, self._cmd, self._rep):
+            try:
+                os.write(cmd, c)
+                sent.append((pid, rep))
+            except BrokenPipeError:
+                died.append(pid)
+        err = None
+        try:
+            first()
+        except BaseException as e:
+            err = e
+        for pid, fd in sent:
+            a = _read_exactly(fd, 1)
+            if a == b"\0":
+                continue
+            if a == b"\1":
+                n = int.from_bytes(_read_exactly(fd, 8), "little")
+                e = pickle.loads(_read_exactly(fd, n))
+                err = err or e
+            else:
+                died.append(pid)
+        if died:
+            self.close()     # the state is partly stepped: this job cannot go on
+            raise RuntimeError(f"a stepping worker process (pid {died[0]}) ended unexpectedly, so the "
+                               "simulation state is incomplete; run the simulation again (with threads=1 "
+                               "or PIGMENT_THREADS=1 if this repeats)") from err
+        if err is not None:
+            raise err
+
+    def close(self) -> None:
+        """Close the pipes and wait for the children (idempotent)."""
+        self._finalizer()
+
+
 class _Scratch:
     """The buffers a row block writes besides its own rows of the new state (one per thread)."""
 
     def __init__(self, K: int, n: int, ns: int, span: bool, L: int, inplace: bool, halo_len: int,
-                 edges: bool = False) -> None:
+                 edges: bool = False, shared: bool = False) -> None:
         if span:
             self.tmpflat = _aligned(K * L)
             self.tmp = self.tmpflat.reshape(K, L)[:, :n]
@@ -170,7 +323,7 @@ class _Scratch:
             self.dloc = _aligned(K * ns).reshape(K, ns)
             self.halo = [_aligned(K * (halo_len + ALIGN)).reshape(K, -1)[:, :halo_len + 2] for _ in range(2)]
         if inplace and edges:     # the old rows next to the group, saved before the threads start
-            self.top, self.bottom = (_aligned(K * (halo_len + ALIGN)).reshape(K, -1)[:, :halo_len + 2]
+            self.top, self.bottom = (_aligned(K * (halo_len + ALIGN), shared=shared).reshape(K, -1)[:, :halo_len + 2]
                                      for _ in range(2))
 
 
@@ -221,7 +374,11 @@ class _Patch:
         # boxes take larger blocks (THREAD_BLOCK_ELEMENTS), the same number per thread:
         # each ufunc call takes the GIL, and fewer, longer calls contend less for it.
         t = min(threads, nb // 2) if K * h * W2 >= THREAD_ELEMENTS else 1
-        if t > 1:
+        # The whole grid (a patch that lives as long as the job) runs its groups on forked
+        # processes where it can (:class:`_Forked`): no GIL, so no need for larger blocks.
+        self.procs = procs = whole and t > 1 and _forking() and not job._dense_resampled
+        self._forked: _Forked | None = None
+        if t > 1 and not procs:
             per = max(1, round(K * h * W2 / (t * THREAD_BLOCK_ELEMENTS)))   # blocks per thread
             r = -(-h // (t * per))
             r = -(-r // m) * m
@@ -245,10 +402,10 @@ class _Patch:
         # same float32 operations on every element, so the same bits.
         self.inplace = nb > 1 and (self.threads == 1 or (THREADED_IN_PLACE and n >= 2 * self.p))
         if self.inplace:
-            f = _aligned(K * L + 2, 1 + W2, zero=True)
+            f = _aligned(K * L + 2, 1 + W2, zero=True, shared=procs)
             self.flat = [f, f]
         else:
-            self.flat = [_aligned(K * L + 2, 1 + W2, zero=True), _aligned(K * L + 2, 1 + W2, zero=True)]
+            self.flat = [_aligned(K * L + 2, 1 + W2, zero=True, shared=procs) for _ in range(2)]
         self.bufs = [{k: f[1 + i * L:1 + i * L + Lf].reshape(h + 2, W2) for i, k in enumerate(self.keys)}
                      for f in self.flat]
         self.parity = 0
@@ -261,7 +418,7 @@ class _Patch:
         # row of its last field, the pad rows in between included (their results are
         # discarded), so that each stacked call takes NumPy's fast 1-D path.
         self.span = self.small and len(self.blocks) == 1
-        self.scratch = [_Scratch(K, n, ns, self.span, L, self.inplace, self.p, self.threads > 1)
+        self.scratch = [_Scratch(K, n, ns, self.span, L, self.inplace, self.p, self.threads > 1, procs)
                         for _ in self.groups]
         # threaded in place: copies (x·1, exact) of the old rows around each group
         self.edge_ops = []
@@ -291,8 +448,8 @@ class _Patch:
         # Cutoff flush of the interval's last sub-step, block by block while the block
         # is in cache (see SimulationJob._flush and _flush_ops): bits(|x|) (scratch), their
         # per-field maxima (NaN/inf check), the keep mask, zeroing, "some field kept".
-        self.fl_any = np.zeros((h + 2) * W2, np.int32)      # non-zero: some field kept
-        self.fl_sums = np.empty((len(self.blocks), K), np.int32)   # max bits(|x|) per block, field
+        self.fl_any = _aligned((h + 2) * W2, zero=True, shared=procs, dtype=np.int32)   # non-zero: some field kept
+        self.fl_sums = _aligned(nb * K, shared=procs, dtype=np.int32).reshape(nb, K)   # max bits(|x|) per block, field
         self.fl_thr = job._thresholds(self.keys)
         self.fl_bits = [I32(np.array(t, F32).view(np.int32) - 1) for t in self.fl_thr]
         self.fops = [[self._flush_ops(p, b, i) for i, b in enumerate(self.blocks)] for p in (0, 1)]
@@ -683,6 +840,26 @@ class _Patch:
         for k, G in self.job._G.items():
             G[r0 + 1:r1 + 1, c0 + 1:c1 + 1] = self.interior(k)
 
+    def _run_group(self, g: int, parity: int, flush: bool, nxt: dict | None = None,
+                   sites: tuple | None = None) -> None:
+        """The blocks of group g; each writes its own rows, its own fl_sums row, its
+        own fl_any range and raw range (sites are sorted), and the group's scratch."""
+        ops, fops = self.ops[parity], self.fops[parity] if flush else None
+        for i in self.groups[g]:
+            for f, a, b, o in ops[i]:
+                f(a, b, o)
+            if fops is not None:
+                if sites is not None:
+                    self._keep_raw(nxt, sites, self.blocks[i])
+                for f, args in fops[i]:
+                    f(*args)
+
+    def close(self) -> None:
+        """End the patch's worker processes, if it has any (idempotent)."""
+        if self._forked is not None:
+            self._forked.close()
+            self._forked = None
+
     def step(self, events: list, flush: bool = False) -> None:
         """One Euler sub-step of the whole patch (cur → nxt), then swap.
 
@@ -707,24 +884,22 @@ class _Patch:
         for a, o in self.edge_ops:            # old rows around the groups (threaded, in place)
             np.multiply(a, 1.0, o)
         sites = self._event_sites(plan) if flush and plan else None
-        ops, fops = self.ops[self.parity], self.fops[self.parity] if flush else None
+        parity = self.parity
 
         def run_group(g: int) -> None:
-            """The blocks of group g; each writes its own rows, its own fl_sums row, its
-            own fl_any range and raw range (sites are sorted), and the group's scratch."""
-            for i in self.groups[g]:
-                for f, a, b, o in ops[i]:
-                    f(a, b, o)
-                if fops is not None:
-                    if sites is not None:
-                        self._keep_raw(nxt, sites, self.blocks[i])
-                    for f, args in fops[i]:
-                        f(*args)
+            self._run_group(g, parity, flush, nxt, sites)
 
-        if self.threads > 1:
-            job._pool().run(run_group, range(self.threads))
-        else:
+        if self.threads == 1:
             run_group(0)
+        elif self.procs and sites is None:
+            if self._forked is None:
+                self._forked = _Forked(self)
+            self._forked.run(parity, flush, lambda: run_group(0))
+        elif self.procs:      # events in a flush sub-step: their raw values are kept here
+            for g in range(self.threads):
+                run_group(g)
+        else:
+            job._pool().run(run_group, range(self.threads))
         if flush:
             self.flushed = True
             if plan:

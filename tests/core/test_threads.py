@@ -1,5 +1,8 @@
 """Threaded stepping (row-block groups on several threads, thesis §4.3 update): same bits, no leaks."""
 import gc
+import os
+import signal
+import sys
 import threading
 
 import numpy as np
@@ -30,6 +33,14 @@ def random_state(shape, rng):
     return init
 
 
+def use_workers(monkeypatch, workers):
+    """The whole grid's groups on threads, or on forked processes (as outside Blender:
+    the add-on tests may have imported bpy into this process)."""
+    monkeypatch.setattr(stepping, "PROCESSES", workers == "processes")
+    if workers == "processes":
+        monkeypatch.delitem(sys.modules, "bpy", raising=False)
+
+
 @pytest.fixture
 def small_blocks(monkeypatch):
     """Many small row blocks (also on threads), and threading from the first element on."""
@@ -38,19 +49,22 @@ def small_blocks(monkeypatch):
     monkeypatch.setattr(stepping, "THREAD_ELEMENTS", 0)
 
 
-@pytest.mark.parametrize("per_thread", ["many", "one"])
+@pytest.mark.parametrize("workers, per_thread", [("threads", "many"), ("threads", "one"), ("processes", "many")])
 @pytest.mark.parametrize("in_place", [True, False])
 @pytest.mark.parametrize("form", ["literal", "conservative"])
 @pytest.mark.parametrize("lap", ["5-point", "9-point"])
 @pytest.mark.parametrize("masked, shape", [(False, (75, 62)), (True, (75, 62)), (False, (130, 61)),
                                            (True, (130, 61))])
 def test_threaded_dense_stepping_is_bit_identical_to_one_thread(small_blocks, monkeypatch, lap, form, masked,
-                                                                 shape, in_place, per_thread):
+                                                                 shape, in_place, workers, per_thread):
     # every population on random fields, stochastic mutations every step, W, periodic
     # wrap (unmasked) or a mask; padded widths 64 (aligned rows) and 63; threaded boxes
     # in place (saved rows around each group) or double-buffered, with many blocks per
     # thread or one (whose first and last rows both read saved rows)
+    # workers: the whole grid's groups on threads or on forked processes (each group
+    # then has at least two blocks: processes keep the one-thread block size)
     monkeypatch.setattr(stepping, "THREADED_IN_PLACE", in_place)
+    use_workers(monkeypatch, workers)
     if per_thread == "one":
         monkeypatch.setattr(stepping, "THREAD_BLOCK_ELEMENTS", 1 << 30)
     p = ModelParams().with_overrides({**MUTATING, "laplacian": lap, "diffusion_form": form})
@@ -68,11 +82,14 @@ def test_threaded_dense_stepping_is_bit_identical_to_one_thread(small_blocks, mo
         assert patch.threads == threads and len(patch.groups) == threads
         assert patch.inplace == (threads == 1 or in_place)
         assert len(patch.edge_ops) == (2 * (threads - 1) if in_place else 0)
+        assert patch.procs == (threads > 1 and workers == "processes")
         if threads > 1:
             assert all(len(g) == 1 if per_thread == "one" else len(g) >= 2 for g in patch.groups)
         else:
             assert len(patch.blocks) >= 6
+        assert (patch._forked is not None) == patch.procs     # stepped by the workers
         job.advance(1e9)
+        assert patch._forked is None                          # ended with the job
         runs[threads] = job.result()
     assert bits_equal(runs[1], runs[2]) and bits_equal(runs[1], runs[3])
     r = runs[1]
@@ -151,18 +168,38 @@ def test_automatic_thread_count(monkeypatch):
             SimulationJob(p, (10, 10), 1)
 
 
-def live_threads():
-    return threading.active_count()
+def child_processes():
+    """Processes (zombies included) whose parent is this one (Linux /proc)."""
+    me, n = os.getpid(), 0
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    stat = f.read()
+            except OSError:
+                continue
+            n += int(stat.rsplit(")", 1)[1].split()[1]) == me
+    return n
 
 
-def test_no_thread_is_left_running(small_blocks):
+def live_workers(workers):
+    return threading.active_count() if workers == "threads" else child_processes()
+
+
+WORKERS = ["threads", pytest.param("processes", marks=pytest.mark.skipif(
+    not sys.platform.startswith("linux"), reason="forked workers are used on Linux only"))]
+
+
+@pytest.mark.parametrize("workers", WORKERS)
+def test_no_worker_is_left_running(small_blocks, monkeypatch, workers):
+    use_workers(monkeypatch, workers)
     p = ModelParams().with_overrides({"P_nb": 0.0, "P_nf": 0.0})
     seeds = [Seed("F", 40, 40, 0.01, 4)]
-    before = live_threads()
+    before = live_workers(workers)
     during = []
     r = run(p, (80, 62), 30, seeds=seeds, mode="dense", threads=3, chunk_seconds=0.0,
-            progress=lambda f: during.append(live_threads()))
-    assert max(during) == before + 2 and live_threads() == before
+            progress=lambda f: during.append(live_workers(workers)))
+    assert max(during) == before + 2 and live_workers(workers) == before
     assert r.steps == 30
     # cancelled
     calls = []
@@ -173,41 +210,67 @@ def test_no_thread_is_left_running(small_blocks):
 
     with pytest.raises(Cancelled):
         run(p, (80, 62), 1000, seeds=seeds, mode="dense", threads=3, chunk_seconds=0.0, cancel=cancel)
-    assert live_threads() == before
+    assert live_workers(workers) == before
     # a job finishing by advance(), and one abandoned (garbage collected)
     job = SimulationJob(p, (80, 62), 8, seeds=seeds, mode="dense", threads=2)
     job.advance(0.0)
-    assert live_threads() == before + 1
-    assert job.advance(1e9) and live_threads() == before
+    assert live_workers(workers) == before + 1
+    assert job.advance(1e9) and live_workers(workers) == before
     job = SimulationJob(p, (80, 62), 800, seeds=seeds, mode="dense", threads=2)
     job.advance(0.0)
-    assert live_threads() == before + 1
+    assert live_workers(workers) == before + 1
     del job
     gc.collect()
-    assert live_threads() == before
+    assert live_workers(workers) == before
 
 
-def test_an_exception_in_a_worker_reaches_the_caller(small_blocks):
+@pytest.mark.parametrize("workers", WORKERS)
+def test_an_exception_in_a_worker_reaches_the_caller(small_blocks, monkeypatch, workers):
+    use_workers(monkeypatch, workers)
     p = ModelParams().with_overrides({"P_nb": 0.0, "P_nf": 0.0})
     seeds = [Seed("F", 40, 40, 0.01, 4)]
-    before = live_threads()
+    before = live_workers(workers)
     job = SimulationJob(p, (80, 62), 40, seeds=seeds, mode="dense", threads=2)
     job.advance(0.0)
     patch = job._dense_patch
-    ran = []
+    main = os.getpid(), threading.main_thread()
 
     def boom(a, b, o):
-        ran.append(threading.current_thread() is threading.main_thread())
-        raise ArithmeticError("in a worker")
+        raise ArithmeticError(f"in a worker: {(os.getpid(), threading.current_thread()) != main}")
 
-    last = patch.groups[-1][-1]          # the last group runs on a worker thread
+    last = patch.groups[-1][-1]          # the last group runs on a worker
     for parity in (0, 1):
         patch.ops[parity][last] = [(boom, None, None, None)]
-    with pytest.raises(ArithmeticError, match="in a worker"):
+    patch.close()                        # (processes: forked again, with boom, at the next step)
+    with pytest.raises(ArithmeticError, match="in a worker: True"):
         job.advance(1e9)
-    assert ran == [False]
     job.close()
-    assert live_threads() == before
+    assert live_workers(workers) == before
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked workers are used on Linux only")
+def test_a_worker_process_that_dies_is_reported(small_blocks, monkeypatch):
+    use_workers(monkeypatch, "processes")
+    p = ModelParams().with_overrides({"P_nb": 0.0, "P_nf": 0.0})
+    job = SimulationJob(p, (80, 62), 40, seeds=[Seed("F", 40, 40, 0.01, 4)], mode="dense", threads=2)
+    job.advance(0.0)
+    pid, = job._dense_patch._forked.pids
+    os.kill(pid, signal.SIGKILL)
+    with pytest.raises(RuntimeError, match=rf"stepping worker process \(pid {pid}\) ended unexpectedly, "
+                                           "so the simulation state is incomplete"):
+        job.advance(1e9)
+    with pytest.raises(RuntimeError, match="worker processes are closed"):   # no silent going on
+        job.advance(1e9)
+    job.close()
+    assert child_processes() == 0
+
+
+def test_forked_workers_are_not_used_inside_blender(small_blocks, monkeypatch):
+    monkeypatch.setattr(stepping, "PROCESSES", True)
+    monkeypatch.setitem(sys.modules, "bpy", object())
+    job = SimulationJob(ModelParams(), (80, 62), 4, mode="dense", threads=2)
+    job.advance(1e9)
+    assert job._dense_patch.threads == 2 and not job._dense_patch.procs
 
 
 def test_worker_pool_runs_every_item_and_reraises():
