@@ -14,7 +14,9 @@ import numpy as np
 
 from .stepping import TILE
 
-__all__ = ["ActiveTiles"]
+__all__ = ["ActiveTiles", "SLACK"]
+
+SLACK = 1   # tiles a new box is grown by on each side where there is room (see _fit_boxes)
 
 
 class ActiveTiles:
@@ -113,3 +115,35 @@ class ActiveTiles:
 
         cut(0, active.shape[0], 0, active.shape[1], 0)
         return sorted(out)
+
+    def _fit_boxes(self, boxes: list, old: list) -> list:
+        """The boxes to step for the planned ``boxes``: an old box that holds a planned one is
+        kept; a new one is grown by ``SLACK`` tiles on each side where that keeps it clear of
+        the grid's edge (periodic grids) and one tile away from every other box.
+
+        A box's elements outside the planned one are healthy and stay so (healthy skin is a
+        fixed point of the update, thesis §4.3), so the result does not change; a growing
+        lesion's box is rebuilt (its update compiled, its coefficients computed) about
+        ``SLACK + 1`` times less often.
+        """
+        H, W = self.shape
+        lo = TILE if self._periodic else 0
+        hi_r, hi_c = (H - TILE, W - TILE) if self._periodic else (H, W)
+
+        def clear(b, others):     # b and each other box at least one tile apart
+            return all(b[0] >= o[1] + TILE or o[0] >= b[1] + TILE or b[2] >= o[3] + TILE or o[2] >= b[3] + TILE
+                       for o in others)
+
+        out: list = []
+        for i, b in enumerate(boxes):
+            rest = out + boxes[i + 1:]
+            hold = [o for o in old if o[0] <= b[0] and o[1] >= b[1] and o[2] <= b[2] and o[3] >= b[3]]
+            if hold and clear(hold[0], rest):
+                out.append(hold[0])
+                continue
+            s = SLACK * TILE
+            g = (max(b[0] - s, min(lo, b[0])), min(b[1] + s, max(hi_r, b[1])),
+                 max(b[2] - s, min(lo, b[2])), min(b[3] + s, max(hi_c, b[3])))
+            out.append(g if clear(g, rest) else b)
+        return out
+

@@ -24,6 +24,7 @@ __all__ = ["CoefficientFolding", "LAZY_TERMS"]
 # whole-grid check reads; see CoefficientFolding._lazy_own_terms), and the edge of a fill block.
 LAZY_TERMS = ("G_f", "L_f", "D_f", "G_b", "L_b", "D_b")
 _FILL = 32
+_AHEAD = 1    # blocks computed ahead around a box (see _ensure_coefficients)
 
 
 class CoefficientFolding:
@@ -191,6 +192,11 @@ class CoefficientFolding:
         todo = ~self._filled[t0:t1, u0:u1]
         if not todo.any():
             return
+        # a growing lesion's box comes back for the blocks next to it: compute them now,
+        # in the same few hundred ufunc calls (their cost), instead of one fill per growth
+        t0, u0 = max(t0 - _AHEAD, 0), max(u0 - _AHEAD, 0)
+        t1, u1 = min(t1 + _AHEAD, self._filled.shape[0]), min(u1 + _AHEAD, self._filled.shape[1])
+        todo = ~self._filled[t0:t1, u0:u1]
         rows, cols = np.flatnonzero(todo.any(axis=1)), np.flatnonzero(todo.any(axis=0))
         t0, t1, u0, u1 = t0 + rows[0], t0 + rows[-1] + 1, u0 + cols[0], u0 + cols[-1] + 1
         win = (t0 * _FILL, min(t1 * _FILL, H), u0 * _FILL, min(u1 * _FILL, W))

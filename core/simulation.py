@@ -412,14 +412,15 @@ class SimulationJob(CoefficientFolding, ActiveTiles):
                 # keeps its patch (and the state in it); the others go back to the global
                 # arrays before the new boxes load from them.
                 old = {q.box: q for q in self._patches}
-                kept = {b: old.pop(b) for b in boxes if b in old}
+                fitted = self._fit_boxes(boxes, list(old))
+                kept = {b: old.pop(b) for b in fitted if b in old}
                 for q in old.values():
                     q.write_back()
-                for b in boxes:
+                for b in fitted:
                     if b not in kept:
                         self._ensure_coefficients(b)
                         kept[b] = _Patch(self, b, threads=self.threads)
-                self._patches = [kept[b] for b in boxes]
+                self._patches = [kept[b] for b in fitted]
                 self._patch_boxes = boxes
             patches = self._patches
         self._dense_active = boxes is None

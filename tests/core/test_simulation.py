@@ -318,3 +318,46 @@ def test_masked_islands_stay_apart_with_a_constant_D_and_per_element_growth():
     assert fields_equal(d, s)
     assert d.F[:, :30].max() > 1.0                       # the lesion grows on its island
     assert d.F[~mask].max() == 0.0 and d.F[:, 32:].max() == 0.0
+
+
+def test_boxes_get_slack_and_keep_their_patch_while_the_lesion_fits():
+    # _fit_boxes: a new box grows by SLACK tiles where there is room (clear of the other
+    # boxes by a tile, and of a periodic grid's edge tiles); an old box that still holds
+    # the planned one is kept, so its patch is not rebuilt
+    from core.active_tiles import SLACK
+    from core.stepping import TILE
+
+    assert SLACK >= 1
+    s = SLACK * TILE
+    job = SimulationJob(ModelParams(), (256, 256), 1)          # periodic
+    b = (64, 96, 64, 96)
+    assert job._fit_boxes([b], []) == [(64 - s, 96 + s, 64 - s, 96 + s)]
+    assert job._fit_boxes([(8, 40, 64, 96)], []) == [(8, 40 + s, 64 - s, 96 + s)]   # edge tile stays out
+    near = (96 + s + TILE, 160, 64, 96)     # room for b to grow, then none for near
+    assert job._fit_boxes([b, near], []) == [(64 - s, 96 + s, 64 - s, 96 + s), near]
+    nearer = (96 + s, 160, 64, 96)          # room for neither
+    assert job._fit_boxes([b, nearer], []) == [b, nearer]
+    old = [(56, 104, 56, 104)]
+    assert job._fit_boxes([b], old) == old                        # still holds it: kept
+    assert job._fit_boxes([(64, 112, 64, 96)], old) == [(64 - s, 112 + s, 64 - s, 96 + s)]
+    masked = SimulationJob(ModelParams(), (256, 256), 1, mask=np.ones((256, 256), bool))
+    assert masked._fit_boxes([(0, 32, 224, 256)], []) == [(0, 32 + s, 224 - s, 256)]   # may touch the edge
+    # a growing lesion: far fewer patches built than intervals stepped, same bits as dense
+    built = []
+    p = ModelParams().with_overrides({**QUIET, "G_f": 0.2, "D_f": 0.05})
+    import core.simulation as sim
+
+    class Counting(sim._Patch):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            built.append(self.box)
+
+    orig = sim._Patch
+    sim._Patch = Counting
+    try:
+        sp = run(p, (256, 256), 200, seeds=[Seed("F", 128, 128, 0.01)], mode="sparse")
+    finally:
+        sim._Patch = orig
+    de = run(p, (256, 256), 200, seeds=[Seed("F", 128, 128, 0.01)], mode="dense")
+    assert fields_equal(sp, de) and (de.F > 1).sum() > 400
+    assert len(built) < 50 // (SLACK + 1) + 5                       # 50 intervals of 4 steps
