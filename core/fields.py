@@ -126,6 +126,18 @@ def _smooth_axis(z: np.ndarray, k: np.ndarray, axis: int) -> np.ndarray:
     field computed whole (what active-tile stepping needs to give the same bits).
     """
     n = z.shape[axis] - k.size + 1
+    if axis == 1 and z.flags.c_contiguous:
+        # along rows, as one 1-D run over the whole array (NumPy's fast contiguous loop):
+        # output j takes inputs j … j + 2R; those of each row's last 2R positions mix two
+        # rows and are dropped. Every kept output has the same operations as row by row.
+        flat, m = z.reshape(-1), z.size - k.size + 1
+        out = np.empty(z.shape, z.dtype)
+        acc, tmp = out.reshape(-1)[:m], np.empty(m, z.dtype)
+        np.multiply(flat[:m], k[0], out=acc)
+        for t in range(1, k.size):
+            np.multiply(flat[t:t + m], k[t], out=tmp)
+            acc += tmp
+        return out[:, :n]
     take = (lambda t: z[t:t + n]) if axis == 0 else (lambda t: z[:, t:t + n])
     acc = np.multiply(take(0), k[0])
     tmp = np.empty_like(acc)
@@ -167,11 +179,13 @@ class CorrelatedNoise:
         """Lattice coordinates of elements i0 … i1 − 1 along ``axis`` (centre at 0)."""
         return (np.arange(i0, i1) - self.shape[axis] // 2) / self.cell
 
-    def window(self, r0: int, r1: int, c0: int, c1: int, chunk: int = 64) -> np.ndarray:
+    def window(self, r0: int, r1: int, c0: int, c1: int, chunk: int | None = None) -> np.ndarray:
         """Values of elements [r0, r1) × [c0, c1) of the field, float64 in (0, 1).
 
         Worked in bands of ``chunk`` lattice rows so that the passes stay in cache
-        (the band edges do not change any value).
+        (the band edges do not change any value); by default bands of about 2¹⁵
+        noise values, at least 64 rows: narrow windows (active boxes) then take a
+        few long ufunc calls per tap instead of many short ones.
         """
         from scipy.special import ndtr
 
@@ -184,6 +198,8 @@ class CorrelatedNoise:
         lc0, lc1 = int(ix[0]), int(ix[-1]) + (1 if exact else 2)
         R = self.R
         rows, cols = np.arange(lr0 - R, lr1 + R), np.arange(lc0 - R, lc1 + R)
+        if chunk is None:
+            chunk = max(64, (1 << 15) // cols.size)
         a = np.empty((rows.size, lc1 - lc0), np.float32)       # noise smoothed along rows
         for b in range(0, rows.size, chunk):
             z = _hash_normal(self.key, rows[b:b + chunk], cols).astype(np.float32)
