@@ -57,7 +57,7 @@ from .coefficients import LAZY_TERMS, CoefficientFolding
 from .fields import CorrelatedTerm, sample_sparse_events, sample_term
 from .params import TERM_NAMES, ModelParams, TermSpec
 from .seeding import Seed, apply_seeds, seed_window
-from .stepping import (BLOCK_FLUSH, F32, FIELDS, FINITE_BITS, FLUSH_EVERY, LIMIT, REACTION_LIMIT, TILE, _Patch,
+from .stepping import (BLOCK_FLUSH, F32, FIELDS, FINITE_BITS, FLUSH_EVERY, LIMIT, REACTION_LIMIT, TILE, _forking, _Patch,
                        _Workers)
 
 __all__ = ["SimulationResult", "SimulationJob", "Cancelled", "NumericalError", "run",
@@ -74,16 +74,24 @@ _OWNER = {"E": "M", "P_md": "M", "D_m": "M", "P_nb": "N", "P_nf": "N", "P_nw": "
 MAX_THREADS = 256
 
 
-def default_threads(cpus: int | None = None) -> int:
-    """Threads used when none are asked for: half the cores, at most 4, and one below 4 cores.
+def default_threads(cpus: int | None = None, processes: bool | None = None) -> int:
+    """Workers used when none are asked for.
 
-    Half, because the caller (Blender's interface, a render) usually needs the other
-    cores; one on small machines, because there a second stepping thread gains only
-    ~15 % (GIL hand-offs, shared memory bandwidth; docs/model.md) and loses as soon as
-    the other core is busy.
+    Where the whole grid steps on forked processes (``processes``; None: Linux and not
+    inside Blender, see :func:`core.stepping._forking`), every core up to 4: processes
+    share no GIL, so two of them step a 1024² grid ~1.9× faster than one on a 2-core
+    machine, and no slower than one when the other core is busy. Otherwise (threads)
+    half the cores, at most 4, and one below 4 cores: half, because the caller
+    (Blender's interface, a render) usually needs the other cores; one on small
+    machines, because there a second stepping thread gains only ~15 % (GIL hand-offs;
+    docs/model.md) and loses as soon as the other core is busy.
     """
     n = os.cpu_count() if cpus is None else cpus
     n = n or 1
+    if processes is None:
+        processes = _forking()
+    if processes:
+        return min(n, 4)
     return 1 if n < 4 else min(n // 2, 4)
 
 
@@ -102,7 +110,7 @@ def _threads_arg(threads: int | None) -> int:
     if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or \
             not 1 <= threads <= MAX_THREADS:
         raise ValueError(f"{name} = {threads!r} must be an integer in [1, {MAX_THREADS}] "
-                         "(or None: PIGMENT_THREADS, else half the cores up to 4, 1 below 4 cores)")
+                         "(or None: PIGMENT_THREADS, else default_threads())")
     return int(threads)
 
 

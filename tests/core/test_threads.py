@@ -158,7 +158,14 @@ def test_automatic_thread_count(monkeypatch):
 
     assert SimulationJob(p, (10, 10), 1).threads == default_threads()
     # half the cores up to 4; one thread below 4 cores (a busy second core makes two slower)
-    assert [default_threads(n) for n in (1, 2, 3, 4, 6, 8, 16, 64)] == [1, 1, 1, 2, 3, 4, 4, 4]
+    assert [default_threads(n, processes=False) for n in (1, 2, 3, 4, 6, 8, 16, 64)] == [1, 1, 1, 2, 3, 4, 4, 4]
+    # forked workers (Linux, outside Blender): every core up to 4
+    assert [default_threads(n, processes=True) for n in (1, 2, 3, 4, 6, 8, 16, 64)] == [1, 2, 3, 4, 4, 4, 4, 4]
+    monkeypatch.setattr(stepping, "PROCESSES", True)
+    monkeypatch.setitem(sys.modules, "bpy", object())
+    assert default_threads(2) == 1                          # inside Blender: threads
+    monkeypatch.delitem(sys.modules, "bpy")
+    assert default_threads(2) == 2
     monkeypatch.setenv("PIGMENT_THREADS", "3")
     assert SimulationJob(p, (10, 10), 1).threads == 3
     assert SimulationJob(p, (10, 10), 1, threads=2).threads == 2     # the argument wins
