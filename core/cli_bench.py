@@ -9,13 +9,14 @@ dense_1024_ns_per_element_step
     Dense stepping (every element, every step) of the full model at 1024² with the
     compiled reference's inputs (../shared/bench/reference_kernel.py: Table 4.1,
     an F and a B seed, bimodal D_f and D_b), nanoseconds per element-step (wall
-    clock), with ``--threads`` (default automatic) threads; ``dense_threads`` is the
-    count the whole-grid box used. ``dense_1024_1thread_ns_per_element_step`` is the
-    same on one thread (measured alternately), ``dense_1024_cpu_ns_per_element_step``
-    the CPU time (all threads) of the threaded run.
+    clock), with ``--threads`` (default automatic) workers; ``dense_threads`` is the
+    count the whole-grid box used and ``dense_workers`` their kind (forked
+    ``processes`` on Linux, else ``threads``). ``dense_1024_1thread_ns_per_element_step``
+    is the same on one thread (measured alternately), ``dense_1024_cpu_ns_per_element_step``
+    the CPU time of the calling process (its threads, not forked workers).
 sparse_speedup
     A 2048² domain with 10 small lesions: time of dense stepping / time of
-    active-tile stepping, both with the same threads, best of 3 each, with the results
+    active-tile stepping, both with the same worker count, best of 3 each, with the results
     checked to be bit-identical; ``sparse_speedup_vs_1thread_dense`` divides the
     one-thread dense time. ``--sparse-preset`` picks the lesion preset.
 dense_vs_reference_rounds (with ``--rounds N --run-reference``)
@@ -266,8 +267,8 @@ def add_parser(subparsers) -> None:
                    help="run only some of the measurements")
     p.add_argument("--dense-size", type=int, default=1024, help="grid edge of the dense measurement")
     p.add_argument("--threads", type=int, default=None,
-                   help="stepping threads (default: automatic, PIGMENT_THREADS else half the cores up to 4, "
-                        "1 below 4 cores); "
+                   help="stepping workers (default: PIGMENT_THREADS, else automatic: every core up to 4 "
+                        "with forked processes on Linux, else half the cores up to 4 and 1 below 4 cores); "
                         "the dense figures are also measured on one thread")
     p.add_argument("--reference-log", default="/tmp/ref.log",
                    help="JSON lines of ../shared/bench/run_reference.sh to compare with (if present)")

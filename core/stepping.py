@@ -7,10 +7,13 @@ decides which boxes to step and when; this module only does the arithmetic, in t
 keeps every path bit-identical (see the module docstring of :mod:`core.simulation` and
 docs/model.md).
 
-Large boxes can be stepped on several threads (:class:`_Workers`): their row blocks are
-split into contiguous groups, one per thread, each with its own scratch buffers. NumPy's
-ufuncs release the GIL in their inner loops, so the groups run in parallel; every element
-still gets the same float32 operations, so the bits do not depend on the thread count.
+Large boxes can be stepped by several workers: their row blocks are split into
+contiguous groups, one per worker, each with its own scratch buffers; every element
+still gets the same float32 operations, so the bits do not depend on the worker count.
+The whole grid (dense stepping) runs its groups on forked processes (:class:`_Forked`,
+Linux, outside Blender), whose state lives in shared mappings; other boxes, and the
+whole grid elsewhere, on threads (:class:`_Workers`), which run in parallel only inside
+NumPy's inner loops because every ufunc call retakes the GIL.
 """
 from __future__ import annotations
 
