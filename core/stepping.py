@@ -287,16 +287,20 @@ class _Forked:
             first()
         except BaseException as e:
             err = e
-        for pid, fd in sent:
-            a = _read_exactly(fd, 1)
-            if a == b"\0":
-                continue
-            if a == b"\1":
-                n = int.from_bytes(_read_exactly(fd, 8), "little")
-                e = pickle.loads(_read_exactly(fd, n))
-                err = err or e
-            else:
-                died.append(pid)
+        try:
+            for pid, fd in sent:
+                a = _read_exactly(fd, 1)
+                if a == b"\0":
+                    continue
+                if a == b"\1":
+                    n = int.from_bytes(_read_exactly(fd, 8), "little")
+                    e = pickle.loads(_read_exactly(fd, n))
+                    err = err or e
+                else:
+                    died.append(pid)
+        except BaseException:   # interrupted while children still step: their answers would
+            self.close()        # be read as the next step's, so this job's workers end here
+            raise
         if died:
             self.close()     # the state is partly stepped: this job cannot go on
             raise RuntimeError(f"a stepping worker process (pid {died[0]}) ended unexpectedly, so the "
@@ -857,6 +861,17 @@ class _Patch:
                 for f, args in fops[i]:
                     f(*args)
 
+    def _fork(self) -> bool:
+        """Start the worker processes on first use; if the system refuses a process
+        (``OSError``: process or memory limits), the patch steps on threads instead."""
+        if self._forked is None:
+            try:
+                self._forked = _Forked(self)
+            except OSError:
+                self.procs = False
+                return False
+        return True
+
     def close(self) -> None:
         """End the patch's worker processes, if it has any (idempotent)."""
         if self._forked is not None:
@@ -894,9 +909,7 @@ class _Patch:
 
         if self.threads == 1:
             run_group(0)
-        elif self.procs and sites is None:
-            if self._forked is None:
-                self._forked = _Forked(self)
+        elif self.procs and sites is None and self._fork():
             self._forked.run(parity, flush, lambda: run_group(0))
         elif self.procs:      # events in a flush sub-step: their raw values are kept here
             for g in range(self.threads):

@@ -299,3 +299,40 @@ def test_worker_pool_runs_every_item_and_reraises():
     pool.close()
     with pytest.raises(RuntimeError, match="closed"):
         pool.run(fn, range(2))
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked workers are used on Linux only")
+def test_a_refused_fork_falls_back_to_threads_and_an_interrupted_step_ends_the_workers(small_blocks, monkeypatch):
+    use_workers(monkeypatch, "processes")
+    p = ModelParams().with_overrides({"P_nb": 0.0, "P_nf": 0.0})
+    seeds = [Seed("F", 40, 40, 0.01, 4)]
+    one = run(p, (80, 62), 40, seeds=seeds, mode="dense", threads=1)
+
+    def refuse():
+        raise OSError(11, "Resource temporarily unavailable")
+
+    with monkeypatch.context() as m:
+        m.setattr(stepping.os, "fork", refuse)
+        job = SimulationJob(p, (80, 62), 40, seeds=seeds, mode="dense", threads=2)
+        job.advance(1e9)
+        assert not job._dense_patch.procs and job._dense_patch.threads == 2
+        assert bits_equal(job.result(), one)
+    # Ctrl-C while the parent waits for a child's answer: the workers end, and the job
+    # refuses to go on instead of reading a stale answer as the next step's
+    job = SimulationJob(p, (80, 62), 40, seeds=seeds, mode="dense", threads=2)
+    job.advance(0.0)
+    real, calls = stepping._read_exactly, []
+
+    def interrupted(fd, n):
+        calls.append(1)
+        if len(calls) == 1:
+            raise KeyboardInterrupt
+        return real(fd, n)
+
+    monkeypatch.setattr(stepping, "_read_exactly", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        job.advance(1e9)
+    assert child_processes() == 0
+    with pytest.raises(RuntimeError, match="worker processes are closed"):
+        job.advance(1e9)
+    job.close()
