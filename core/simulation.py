@@ -57,8 +57,8 @@ from .coefficients import LAZY_TERMS, CoefficientFolding
 from .fields import CorrelatedTerm, sample_sparse_events, sample_term
 from .params import TERM_NAMES, ModelParams, TermSpec
 from .seeding import Seed, apply_seeds, seed_window
-from .stepping import (BLOCK_FLUSH, F32, FIELDS, FINITE_BITS, FLUSH_EVERY, LIMIT, REACTION_LIMIT, TILE, _forking, _Patch,
-                       _Workers)
+from .stepping import (BLOCK_FLUSH, F32, FIELDS, FINITE_BITS, FLUSH_EVERY, LIMIT, REACTION_LIMIT, TILE,
+                       _flush_bits, _forking, _Patch, _Workers)
 
 __all__ = ["SimulationResult", "SimulationJob", "Cancelled", "NumericalError", "run",
            "stability_substeps", "TILE"]
@@ -469,20 +469,17 @@ class SimulationJob(CoefficientFolding, ActiveTiles):
                     self._mark_tiles(active, r0, c0, patch.fl_any.reshape(patch.h + 2, patch.W2)[1:-1, 1:-1])
                     continue
             if patch.thr is None:
-                patch.thr = np.repeat(np.array(patch.fl_thr, F32), patch.L)
-                patch.abs = np.empty(patch.K * patch.L, F32)
-                patch.below = np.empty(patch.K * patch.L, bool)
-            f = patch.flat[patch.parity][1:-1]
-            a = np.abs(f, out=patch.abs)
-            if not np.isfinite(np.maximum.reduce(a)):
+                patch.thr = np.repeat(np.array(patch.fl_bits, np.int32), patch.L)
+                patch.abs = np.empty(patch.K * patch.L, np.int32)
+            fi = patch.flat[patch.parity][1:-1].view(np.int32)
+            a = np.bitwise_and(fi, np.int32(0x7FFFFFFF), out=patch.abs)   # bits(|x|)
+            if np.maximum.reduce(a) >= FINITE_BITS:
                 bad = [k for i, k in enumerate(patch.keys)
-                       if not np.isfinite(a[i * patch.L:(i + 1) * patch.L]).all()]
+                       if np.maximum.reduce(a[i * patch.L:(i + 1) * patch.L]) >= FINITE_BITS]
                 raise NumericalError(
                     f"field {bad[0] if bad else '?'} became NaN or infinite by step {self.step_index} "
                     f"(dt = {p.dt:g}); check parameters far outside thesis Table 4.1")
-            keep = np.greater_equal(a, patch.thr, out=patch.below)
-            np.multiply(f, keep, out=f)    # x·keep + 0: as copyto(x, 0, where=|x| < threshold)
-            np.add(f, 0.0, out=f)
+            keep = _flush_bits(fi, patch.thr, a)   # the same operations as the block flush
             if not tiles:
                 continue
             big = keep.reshape(patch.K, patch.L)[:, :(patch.h + 2) * patch.W2] \

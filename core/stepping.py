@@ -63,6 +63,23 @@ def _forking() -> bool:
     return PROCESSES and "bpy" not in sys.modules
 
 
+def _flush_bits(xi: np.ndarray, tbits, a: np.ndarray) -> np.ndarray:
+    """The cutoff flush on float32 values seen as int32 bits ``xi``, in place: values with
+    |x| below the threshold become +0, the others keep their bits.
+
+    IEEE order: for t > 0, |x| ≥ t ⇔ bits(|x|) ≥ bits(t), and NaN and ±inf lie above
+    every threshold. ``tbits`` is bits(t) − 1 (a scalar, or an array that broadcasts);
+    ``a`` (int32, like ``xi``) receives bits(|x|) and then the keep mask, all ones where
+    kept and 0 where flushed, ``(bits(t) − 1 − bits(|x|)) >> 31``; it is returned.
+    The result has the bits of ``copyto(x, 0, where=|x| < t)``, in four integer passes.
+    """
+    np.bitwise_and(xi, I32(0x7FFFFFFF), out=a)
+    np.subtract(tbits, a, out=a)
+    np.right_shift(a, I32(31), out=a)
+    np.bitwise_and(xi, a, out=xi)
+    return a
+
+
 def _nonzero(x) -> bool:
     return bool(np.any(x != 0)) if isinstance(x, np.ndarray) else x != 0.0
 
@@ -483,20 +500,19 @@ class _Patch:
                 v[lo:hi] = nxt[k].reshape(-1)[idx[lo:hi]]
 
     def _flush_sites(self, nxt: dict, idx: np.ndarray) -> None:
-        """The cutoff flush (same operations as the block flush) at the event sites,
+        """The cutoff flush (:func:`_flush_bits`, as the block flush) at the event sites,
         and their "some field above threshold" flags; non-finite values leave the
         patch to the full flush (which reports them)."""
-        above = np.zeros(idx.size, bool)
+        above = np.zeros(idx.size, np.int32)
+        a = np.empty(idx.size, np.int32)
         for i, k in enumerate(self.keys):
             flat = nxt[k].reshape(-1)
             v = flat[idx]
             if not np.isfinite(v).all():
                 self.flushed = False
                 return
-            keep = np.greater_equal(np.abs(v), self.fl_thr[i])
-            v = np.add(np.multiply(v, keep), 0.0)
+            above |= _flush_bits(v.view(np.int32), self.fl_bits[i], a)
             flat[idx] = v
-            above |= keep
         self.fl_any[idx] = above
 
     def _flush_ops(self, parity: int, block: tuple[int, int], index: int) -> list:
@@ -511,13 +527,14 @@ class _Patch:
         # On the float32 bits as int32 (IEEE order: |x| ≥ t ⇔ bits(|x|) ≥ bits(t) for t > 0,
         # NaN and inf above every threshold): a = bits(|x|); per-field maxima (NaN/inf check);
         # a = (bits(t) − 1 − a) >> 31, all ones where kept and 0 where flushed; x &= a. The
-        # result is x where kept and +0 elsewhere, the bits of copyto(x, 0, where=|x| < t)
-        # and of the float form x·keep + 0 (_flush_sites), in six integer passes, no casts.
+        # result is x where kept and +0 elsewhere, the bits of copyto(x, 0, where=|x| < t),
+        # in six integer passes, no casts (the same operations as _flush_bits).
         segi, a = seg.view(np.int32), sc.tmp[:, :n].view(np.int32)
         ops = [(np.bitwise_and, (segi, I32(0x7FFFFFFF), a)),
                (np.maximum.reduce, (a, 1, None, self.fl_sums[index]))]
         ops += [(np.subtract, (self.fl_bits[i], a[i], a[i])) for i in range(K)]
         ops += [(np.right_shift, (a, I32(31), a)), (np.bitwise_and, (segi, a, segi))]
+        # (the passes of _flush_bits, with the maxima taken between its first two)
         if self.job.mode != "dense":     # "some field kept", for the active tiles (a dense-only
             anyk = self.fl_any[s:e]       # job never plans boxes); K − 1 contiguous ORs are
             if K == 1:                    # faster than bitwise_or.reduce over the field axis
