@@ -178,8 +178,8 @@ class SimulationJob(CoefficientFolding, ActiveTiles):
 
     Same arguments as :func:`run`. Call :meth:`advance` until it returns True,
     then :meth:`result`. ``progress`` is the fraction of steps done. The stepping
-    threads are stopped when the job finishes, by :meth:`close` (call it when
-    abandoning a job early), or when the job is garbage collected.
+    threads and worker processes are stopped when the job finishes, by :meth:`close`
+    (call it when abandoning a job early), or when the job is garbage collected.
     """
 
     def __init__(self, params: ModelParams, shape: tuple[int, int], steps: int, seed: int = 0,
@@ -535,7 +535,7 @@ class SimulationJob(CoefficientFolding, ActiveTiles):
         return self._workers
 
     def close(self) -> None:
-        """Stop the stepping threads (the state and :meth:`result` stay available)."""
+        """Stop the stepping threads and worker processes (the state and :meth:`result` stay available)."""
         if self._workers is not None:
             self._workers.close()
             self._workers = None
@@ -618,9 +618,10 @@ def run(params: ModelParams, shape: tuple[int, int], steps: int, seed: int = 0,
     on_unstable : {"substep", "raise"}
         What to do when max(D)·dt exceeds the explicit-Euler limit.
     threads : int, optional
-        Threads that step large boxes (row blocks in parallel, same result for any
-        count); None: the ``PIGMENT_THREADS`` environment variable, else
-        half the cores up to 4 (one thread on machines with fewer than 4 cores).
+        Workers that step large boxes (row blocks in parallel, same result for any
+        count): forked processes for the whole grid on Linux outside Blender, threads
+        otherwise; None: the ``PIGMENT_THREADS`` environment variable, else
+        :func:`default_threads`.
 
     Returns
     -------
