@@ -127,8 +127,9 @@ class ActiveTiles:
         ``SLACK + 1`` times less often.
         """
         H, W = self.shape
+        # a periodic grid's first and last tile rows and columns stay out of every box
         lo = TILE if self._periodic else 0
-        hi_r, hi_c = (H - TILE, W - TILE) if self._periodic else (H, W)
+        hi_r, hi_c = ((H - 1) // TILE * TILE, (W - 1) // TILE * TILE) if self._periodic else (H, W)
 
         def clear(b, others):     # b and each other box at least one tile apart
             return all(b[0] >= o[1] + TILE or o[0] >= b[1] + TILE or b[2] >= o[3] + TILE or o[2] >= b[3] + TILE

@@ -340,6 +340,8 @@ def test_boxes_get_slack_and_keep_their_patch_while_the_lesion_fits():
     old = [(56, 104, 56, 104)]
     assert job._fit_boxes([b], old) == old                        # still holds it: kept
     assert job._fit_boxes([(64, 112, 64, 96)], old) == [(64 - s, 112 + s, 64 - s, 96 + s)]
+    odd = SimulationJob(ModelParams(), (100, 100), 1)             # last tile row/column: 96..100
+    assert odd._fit_boxes([(64, 88, 8, 24)], []) == [(64 - s, min(88 + s, 96), 8, 24 + s)]
     masked = SimulationJob(ModelParams(), (256, 256), 1, mask=np.ones((256, 256), bool))
     assert masked._fit_boxes([(0, 32, 224, 256)], []) == [(0, 32 + s, 224 - s, 256)]   # may touch the edge
     # a growing lesion: far fewer patches built than intervals stepped, same bits as dense
