@@ -336,3 +336,26 @@ def test_a_refused_fork_falls_back_to_threads_and_an_interrupted_step_ends_the_w
     with pytest.raises(RuntimeError, match="worker processes are closed"):
         job.advance(1e9)
     job.close()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked workers are used on Linux only")
+def test_auto_mode_goes_from_threaded_boxes_to_the_forked_whole_grid_with_the_same_bits(small_blocks, monkeypatch):
+    # a lesion that outgrows its boxes: active boxes on two threads (the job's thread pool
+    # alive), then the whole grid on a forked process; the same bits as one thread, dense
+    use_workers(monkeypatch, "processes")
+    used = []
+
+    class Recording(stepping._Patch):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            used.append((self.whole, self.threads, self.procs))
+
+    monkeypatch.setattr(sim, "_Patch", Recording)
+    p = ModelParams().with_overrides({"P_nb": 0.0, "P_nf": 0.0, "D_f": 0.2, "G_f": 0.3})
+    seeds = [Seed("F", 60, 60, 0.05, 10)]
+    auto = run(p, (128, 128), 300, seeds=seeds, mode="auto", threads=2)
+    assert any(not whole and t == 2 and not pr for whole, t, pr in used)    # threaded boxes
+    assert any(whole and pr for whole, t, pr in used)                       # then processes
+    dense = run(p, (128, 128), 300, seeds=seeds, mode="dense", threads=1)
+    assert bits_equal(auto, dense) and (dense.F > 1).mean() > 0.9
+    assert child_processes() == 0
