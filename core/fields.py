@@ -126,25 +126,24 @@ def _smooth_axis(z: np.ndarray, k: np.ndarray, axis: int) -> np.ndarray:
     field computed whole (what active-tile stepping needs to give the same bits).
     """
     n = z.shape[axis] - k.size + 1
-    if axis == 1 and z.flags.c_contiguous:
+    if axis == 1:
         # along rows, as one 1-D run over the whole array (NumPy's fast contiguous loop):
         # output j takes inputs j … j + 2R; those of each row's last 2R positions mix two
         # rows and are dropped. Every kept output has the same operations as row by row.
-        flat, m = z.reshape(-1), z.size - k.size + 1
+        src = np.ascontiguousarray(z).reshape(-1)
+        m = src.size - k.size + 1
         out = np.empty(z.shape, z.dtype)
-        acc, tmp = out.reshape(-1)[:m], np.empty(m, z.dtype)
-        np.multiply(flat[:m], k[0], out=acc)
-        for t in range(1, k.size):
-            np.multiply(flat[t:t + m], k[t], out=tmp)
-            acc += tmp
-        return out[:, :n]
-    take = (lambda t: z[t:t + n]) if axis == 0 else (lambda t: z[:, t:t + n])
-    acc = np.multiply(take(0), k[0])
+        acc = out.reshape(-1)[:m]
+        take = lambda t: src[t:t + m]
+    else:
+        out = acc = np.empty((n,) + z.shape[1:], z.dtype)
+        take = lambda t: z[t:t + n]
+    np.multiply(take(0), k[0], out=acc)
     tmp = np.empty_like(acc)
     for t in range(1, k.size):
         np.multiply(take(t), k[t], out=tmp)
         acc += tmp
-    return acc
+    return out[:, :n] if axis == 1 else out
 
 
 class CorrelatedNoise:
