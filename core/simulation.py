@@ -555,9 +555,10 @@ class SimulationJob(CoefficientFolding, ActiveTiles):
             n[m] -= moved
             self._G[s.population][rs1, cs1][m] += moved
 
-    def _field(self, k: str) -> np.ndarray:
+    def _field(self, k: str, sync: bool = True) -> np.ndarray:
         p = self.params
-        self._sync_patches()
+        if sync:
+            self._sync_patches()
         if k not in self._G:
             if self._static[k] is None:
                 v = p.M0 if k == "M" else p.N0 if k == "N" else 0.0
@@ -570,8 +571,9 @@ class SimulationJob(CoefficientFolding, ActiveTiles):
 
     def result(self) -> SimulationResult:
         H, W = self.shape
+        self._sync_patches()      # once for the five fields
         return SimulationResult(
-            **{k: self._field(k) for k in FIELDS}, steps=self.step_index,
+            **{k: self._field(k, sync=False) for k in FIELDS}, steps=self.step_index,
             snapshots=list(self.snapshots), age=self.step_index * self.params.dt,
             stats={"substeps": self.substeps, "seconds": self._elapsed,
                    "element_steps": self._element_steps,
