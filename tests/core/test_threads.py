@@ -20,6 +20,10 @@ MUTATING = {"P_nb.one_in": 300, "P_nf.one_in": 600, "P_nw": 0.01, "P_fb": 0.002,
             "G_f": {"kind": "uniform", "low": 0.05, "high": 0.3}}
 
 
+QUIET = ModelParams().with_overrides({"P_nb": 0.0, "P_nf": 0.0})   # no stochastic mutations
+ONE_SEED = (Seed("F", 40, 40, 0.01, 4),)                          # a small lesion on (80, 62)
+
+
 def bits_equal(a, b):
     return all(np.array_equal(getattr(a, k).view(np.uint32), getattr(b, k).view(np.uint32)) for k in "MNWFB")
 
@@ -98,7 +102,7 @@ def test_threaded_dense_stepping_is_bit_identical_to_one_thread(small_blocks, mo
 
 def test_threads_follow_the_block_count(small_blocks, monkeypatch):
     # at least two blocks per thread; a box below THREAD_ELEMENTS stays on one thread
-    p = ModelParams().with_overrides({"P_nb": 0.0, "P_nf": 0.0})
+    p = QUIET
     seeds = [Seed("F", 30, 30, 0.01)]
     job = SimulationJob(p, (60, 62), 4, seeds=seeds, mode="dense", threads=64)
     job.advance(0.0)
@@ -200,8 +204,7 @@ WORKERS = ["threads", pytest.param("processes", marks=pytest.mark.skipif(
 @pytest.mark.parametrize("workers", WORKERS)
 def test_no_worker_is_left_running(small_blocks, monkeypatch, workers):
     use_workers(monkeypatch, workers)
-    p = ModelParams().with_overrides({"P_nb": 0.0, "P_nf": 0.0})
-    seeds = [Seed("F", 40, 40, 0.01, 4)]
+    p, seeds = QUIET, ONE_SEED
     before = live_workers(workers)
     during = []
     r = run(p, (80, 62), 30, seeds=seeds, mode="dense", threads=3, chunk_seconds=0.0,
@@ -234,8 +237,7 @@ def test_no_worker_is_left_running(small_blocks, monkeypatch, workers):
 @pytest.mark.parametrize("workers", WORKERS)
 def test_an_exception_in_a_worker_reaches_the_caller(small_blocks, monkeypatch, workers):
     use_workers(monkeypatch, workers)
-    p = ModelParams().with_overrides({"P_nb": 0.0, "P_nf": 0.0})
-    seeds = [Seed("F", 40, 40, 0.01, 4)]
+    p, seeds = QUIET, ONE_SEED
     before = live_workers(workers)
     job = SimulationJob(p, (80, 62), 40, seeds=seeds, mode="dense", threads=2)
     job.advance(0.0)
@@ -258,8 +260,7 @@ def test_an_exception_in_a_worker_reaches_the_caller(small_blocks, monkeypatch, 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked workers are used on Linux only")
 def test_a_worker_process_that_dies_is_reported(small_blocks, monkeypatch):
     use_workers(monkeypatch, "processes")
-    p = ModelParams().with_overrides({"P_nb": 0.0, "P_nf": 0.0})
-    job = SimulationJob(p, (80, 62), 40, seeds=[Seed("F", 40, 40, 0.01, 4)], mode="dense", threads=2)
+    job = SimulationJob(QUIET, (80, 62), 40, seeds=ONE_SEED, mode="dense", threads=2)
     job.advance(0.0)
     pid, = job._dense_patch._forked.pids
     os.kill(pid, signal.SIGKILL)
@@ -304,8 +305,7 @@ def test_worker_pool_runs_every_item_and_reraises():
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked workers are used on Linux only")
 def test_a_refused_fork_falls_back_to_threads_and_an_interrupted_step_ends_the_workers(small_blocks, monkeypatch):
     use_workers(monkeypatch, "processes")
-    p = ModelParams().with_overrides({"P_nb": 0.0, "P_nf": 0.0})
-    seeds = [Seed("F", 40, 40, 0.01, 4)]
+    p, seeds = QUIET, ONE_SEED
     one = run(p, (80, 62), 40, seeds=seeds, mode="dense", threads=1)
 
     def refuse():
