@@ -308,6 +308,26 @@ def _point_normals(mesh: MeshArrays, tri: np.ndarray, bary: np.ndarray) -> np.nd
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
 
 
+def canonical_triangles(mesh: MeshArrays) -> tuple[np.ndarray, np.ndarray]:
+    """A face-order-free listing of the mesh's triangles: (order (T,), corners (T, 3)).
+
+    ``mesh.triangles[order[:, None], corners]`` lists the triangles sorted by their corner
+    positions, each with its corners sorted by position (x, then y, then z). Two meshes with
+    the same triangles in another face order or with rotated corners give the same listing,
+    so random draws over the listing (:func:`sample_sites`) land on the same surface points.
+    Only comparisons of the given coordinates are used: no rounding, no arithmetic.
+    """
+    c = mesh.positions_mm[mesh.triangles]                        # (T, 3 corners, 3 xyz)
+    # sort the 3 corners of each triangle: lexicographic by (x, y, z) with a stable sort per key
+    corners = np.tile(np.arange(3), (c.shape[0], 1))
+    for axis in (2, 1, 0):
+        key = np.take_along_axis(c[:, :, axis], corners, axis=1)
+        corners = np.take_along_axis(corners, np.argsort(key, axis=1, kind="stable"), axis=1)
+    s = np.take_along_axis(c, corners[:, :, None], axis=1).reshape(c.shape[0], 9)
+    order = np.lexsort(s.T[::-1])                                 # first corner's x is the primary key
+    return order.astype(np.int64), corners[order]
+
+
 def sample_sites(mesh: MeshArrays, vertex_w: np.ndarray, count: int, seed: int = 0,
                  min_spacing_mm: float = 0.0, oversample: int = 30) -> SurfaceSites:
     """Draw ``count`` random surface points with density ∝ area × weight.
@@ -334,7 +354,15 @@ def sample_sites(mesh: MeshArrays, vertex_w: np.ndarray, count: int, seed: int =
     w = np.asarray(vertex_w, dtype=np.float64)
     if w.shape != (mesh.positions_mm.shape[0],) or not np.isfinite(w).all() or (w < 0).any():
         raise ValueError("vertex_w must have shape (V,) with finite values >= 0")
-    tw = _triangle_weights(mesh, w)
+    # canonical order: triangles sorted by their corner positions, each triangle's corners
+    # sorted too, so the same surface draws the same sites whatever order the mesh lists its
+    # faces and corners in (Blender's primitives and importers differ between sessions)
+    order, corners = canonical_triangles(mesh)
+    tris = mesh.triangles[order[:, None], corners]                 # (T, 3) canonical
+    cmm = mesh.positions_mm[tris]                                  # (T, 3, 3)
+    area = 0.5 * np.linalg.norm(np.cross(cmm[:, 1] - cmm[:, 0], cmm[:, 2] - cmm[:, 0]), axis=1)
+    wc_all = w[tris]
+    tw = area * wc_all.mean(axis=1)
     total = tw.sum()
     if count and total <= 0:
         raise ValueError("no eligible skin: every placement weight is 0 (check the vertex group "
@@ -342,16 +370,19 @@ def sample_sites(mesh: MeshArrays, vertex_w: np.ndarray, count: int, seed: int =
     rng = np.random.default_rng(seed)
     n_draw = count * (oversample if min_spacing_mm > 0 else 1)
     cdf = np.cumsum(tw) / total
-    tri = np.minimum(np.searchsorted(cdf, rng.random(n_draw), side="right"), len(tw) - 1)
+    tc = np.minimum(np.searchsorted(cdf, rng.random(n_draw), side="right"), len(tw) - 1)
     # inside the triangle the density follows the interpolated weight Σ w_k λ_k: pick corner k
     # with probability w_k / Σ w, then λ ~ Dirichlet(1 + e_k) (uniform λ weighted by λ_k), so
     # no site lands where the weight is 0 and few land next to a zero-weight corner
-    wc = w[mesh.triangles[tri]]
+    wc = wc_all[tc]
     k = (rng.random(n_draw)[:, None] * wc.sum(1, keepdims=True) >= np.cumsum(wc, 1)).sum(1)
     alpha = 1.0 + (np.arange(3) == np.minimum(k, 2)[:, None])
     g = rng.standard_gamma(alpha)
-    bary = g / g.sum(1, keepdims=True)
-    pts = np.einsum("kc,kcd->kd", bary, mesh.positions_mm[mesh.triangles[tri]])
+    bary_c = g / g.sum(1, keepdims=True)
+    pts = np.einsum("kc,kcd->kd", bary_c, cmm[tc])
+    tri = order[tc]
+    bary = np.empty_like(bary_c)                                   # in the mesh's corner order
+    np.put_along_axis(bary, corners[tc], bary_c, axis=1)
     if min_spacing_mm > 0 and n_draw:
         keep = []
         acc = np.empty((0, 3))

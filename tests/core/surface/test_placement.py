@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from core.surface.placement import (eligible_area_mm2, placement_weights, sample_sites,
+from core.surface.placement import (canonical_triangles, eligible_area_mm2, placement_weights, sample_sites,
                                    sites_from_points, sun_exposure)
 from core.surface.texels import MeshArrays, vertex_normals
 from tests.core.surface.meshes import grid_plane, makehuman_body
@@ -52,6 +52,29 @@ def test_random_sites_are_seeded_on_the_surface_and_on_eligible_skin(body):
     assert np.abs(np.sum((a.points_mm - corners[:, 0]) * nrm, 1)).max() < 1e-6
     face, *_ = _regions(body)
     assert (a.points_mm[:, 2] > body.positions_mm[:, 2].min() + 0.45 * 1666).all()
+
+
+def test_sites_do_not_depend_on_the_face_or_corner_order(body):
+    # the same surface listed with its faces shuffled and each triangle's corners rotated (as
+    # Blender's primitives and importers may do from one session to the next) draws the same
+    # points; the returned triangle indices follow the mesh's own listing
+    rng = np.random.default_rng(3)
+    perm = rng.permutation(body.triangles.shape[0])
+    rot = rng.integers(0, 3, body.triangles.shape[0])
+    cols = (np.arange(3)[None, :] + rot[:, None]) % 3
+    tris = body.triangles[perm][np.arange(perm.size)[:, None], cols]
+    uvs = body.tri_uvs[perm][np.arange(perm.size)[:, None], cols]
+    shuffled = MeshArrays(body.positions_mm, tris, uvs)
+    w = sun_exposure(body)
+    a = sample_sites(body, w, 60, seed=4)
+    b = sample_sites(shuffled, w, 60, seed=4)
+    np.testing.assert_array_equal(a.points_mm, b.points_mm)
+    np.testing.assert_array_equal(perm[b.triangles], a.triangles)
+    order, corners = canonical_triangles(shuffled)
+    o0, c0 = canonical_triangles(body)
+    np.testing.assert_array_equal(tris[order[:, None], corners], body.triangles[o0[:, None], c0])
+    # without the canonical listing the draws would differ: the shuffle is not a no-op
+    assert not np.array_equal(tris, body.triangles)
 
 
 def test_min_spacing_is_respected(body):
