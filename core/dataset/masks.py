@@ -9,7 +9,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-__all__ = ["instance_mask_u16", "class_masks"]
+__all__ = ["instance_mask_u16", "class_masks", "mask_file_name"]
 
 
 def instance_mask_u16(lesion_id: np.ndarray) -> np.ndarray:
@@ -57,3 +57,17 @@ def class_masks(lesion_id: np.ndarray, class_of: Mapping[int, str],
                 lut[i] = 255
         out[name] = lut[np.clip(ids, 0, lut_size - 1)]
     return out
+
+
+def mask_file_name(stem: str, what: str, tile: int | None = None, stage: int | None = None,
+                   ext: str = ".png") -> str:
+    """File name of one mask: ``<stem>[_stage<NNNN>]_<what>[.<tile>]<ext>``.
+
+    ``what`` is ``instances`` or a class name; ``stage`` (1-based) names a growth stage,
+    ``tile`` a UDIM tile (last before the extension, as UDIM tile sets are named, so a tile
+    set of masks loads as one tiled image).
+    """
+    if not stem or "/" in stem or "\\" in stem:
+        raise ValueError(f"mask file stem {stem!r} must be a non-empty file name")
+    name = stem + (f"_stage{int(stage):04d}" if stage is not None else "") + f"_{what}"
+    return name + (f".{int(tile)}" if tile is not None else "") + ext

@@ -14,11 +14,15 @@ Measured on the maps the run wrote, so a record describes the lesion a viewer se
   (:func:`core.validation.metrics.shape_indices`; in texture space, so UV stretch enters).
 
 What the run knows and the maps do not (preset, seed, target diameter, age in steps,
-material, UDIM tile) comes in ``meta`` and is copied into the record.
+growth stage) comes in ``meta`` and is copied into the record. The UDIM tile the texture
+is (``udim_tile``: the record gets it and its UV box in UDIM coordinates) and the material
+of each triangle (``tri_material``: the record names the one under most of the lesion's
+texels) come as arguments. :func:`merge_parts` joins the records of one lesion that lies on
+several textures (a material or tile border) into one for the rendered views.
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -28,7 +32,7 @@ from ..surface.placement import body_region_of_points
 from ..surface.texels import MeshArrays, rasterize
 from ..validation.metrics import MIN_AREA, shape_indices
 
-__all__ = ["LesionRecord", "lesion_records"]
+__all__ = ["LesionRecord", "lesion_records", "merge_parts", "udim_offset"]
 
 
 @dataclass
@@ -81,10 +85,25 @@ def _boxes(ids: np.ndarray, present: np.ndarray) -> dict[int, tuple[int, int, in
                      int(cols[s:e].max()) + 1) for i, s, e in zip(present, starts, ends)}
 
 
+def udim_offset(tile: int) -> tuple[int, int]:
+    """(u, v) offset of UDIM ``tile`` (1001 + u + 10·v; Blender's tile numbering).
+
+    Raises
+    ------
+    ValueError
+        If ``tile`` is not 1001..1999 with u in 0..9.
+    """
+    t = int(tile)
+    if not 1001 <= t <= 1999:
+        raise ValueError(f"UDIM tile {tile!r}: allowed 1001 to 1999")
+    return (t - 1001) % 10, (t - 1001) // 10
+
+
 def lesion_records(mesh: MeshArrays, lesion_id: np.ndarray, base_rgb: np.ndarray,
                    rgb: np.ndarray, encoding: str = "srgb",
                    meta: Mapping[int, Mapping] | None = None,
-                   kind: str = "lentigo") -> list[LesionRecord]:
+                   kind: str = "lentigo", udim_tile: int | None = None,
+                   tri_material: Sequence[str] | None = None) -> list[LesionRecord]:
     """Records of every lesion in ``lesion_id`` (0 = skin), ordered by id.
 
     Parameters
@@ -95,6 +114,12 @@ def lesion_records(mesh: MeshArrays, lesion_id: np.ndarray, base_rgb: np.ndarray
     encoding : {"srgb", "linear"} of both textures.
     meta : lesion id → extra fields (e.g. ``{"kind": "igh", "seed": 3, "age_steps": 400}``).
     kind : lesion type when ``meta`` does not name one.
+    udim_tile : the UDIM tile this texture is (its UVs in ``mesh`` shifted into 0–1): the
+        record gets ``udim_tile`` and ``uv_bbox_udim`` (the UV box in the mesh's own tiled
+        UV coordinates); None: neither.
+    tri_material : (T,) material name of each triangle of ``mesh``: the record's
+        ``material`` is the one under most of the lesion's texels and ``materials`` every
+        one it touches (sorted by texels); None: ``meta`` names the material, if anything.
     """
     ids = np.asarray(lesion_id)
     if ids.ndim != 2:
@@ -106,6 +131,12 @@ def lesion_records(mesh: MeshArrays, lesion_id: np.ndarray, base_rgb: np.ndarray
         raise ValueError(f"base_rgb {base.shape} and rgb {after.shape} must cover the lesion_id "
                          f"map {ids.shape}")
     meta = {} if meta is None else meta
+    if tri_material is not None and len(tri_material) != len(mesh.triangles):
+        raise ValueError(f"tri_material has {len(tri_material)} names for "
+                         f"{len(mesh.triangles)} triangles")
+    mat_names, mat_index = (None, None) if tri_material is None else np.unique(
+        np.asarray(tri_material, dtype=str), return_inverse=True)
+    du, dv = (0, 0) if udim_tile is None else udim_offset(udim_tile)
     present = np.unique(ids[ids > 0])
     out = []
     for lid, (r0, r1, c0, c1) in _boxes(ids, present).items():
@@ -129,6 +160,15 @@ def lesion_records(mesh: MeshArrays, lesion_id: np.ndarray, base_rgb: np.ndarray
             except ValueError:
                 shape = None
         m = dict(meta.get(lid, {}))
+        if udim_tile is not None:
+            m["udim_tile"] = int(udim_tile)
+            m["uv_bbox_udim"] = [round(du + c0 / W, 6), round(dv + 1.0 - r1 / H, 6),
+                                 round(du + c1 / W, 6), round(dv + 1.0 - r0 / H, 6)]
+        if mat_index is not None and keep.any():
+            n = np.bincount(mat_index[samples.triangle[keep]], minlength=len(mat_names))
+            order = [int(k) for k in np.argsort(-n, kind="stable") if n[k] > 0]
+            m["material"] = str(mat_names[order[0]])
+            m["materials"] = [str(mat_names[k]) for k in order]
         out.append(LesionRecord(
             id=lid, kind=str(m.pop("kind", kind)), area_mm2=round(area, 4),
             diameter_mm=round(2.0 * float(np.sqrt(area / np.pi)), 4),
@@ -136,4 +176,43 @@ def lesion_records(mesh: MeshArrays, lesion_id: np.ndarray, base_rgb: np.ndarray
             uv_bbox=[round(c0 / W, 6), round(1.0 - r1 / H, 6), round(c1 / W, 6), round(1.0 - r0 / H, 6)],
             texel_bbox=[r0, c0, r1, c1], texels=int(inside.sum()),
             delta_lab=[round(float(x), 3) for x in dlab], shape=shape, meta=m))
+    return out
+
+
+def merge_parts(records: Sequence[Mapping], key: str = "instance_id") -> dict[int, dict]:
+    """One record per lesion from per-texture records (dicts of :meth:`LesionRecord.to_dict`)
+    that share ``key``: a lesion crossing a material, UDIM tile or object border has one
+    record per texture it lies on (thesis §5.2: one lesion, one mm scale on every target).
+
+    A lesion on one texture keeps its record as is. Otherwise the record of the part with
+    the most texels is the base, and ``area_mm2`` and ``texels`` are the sums, the diameter
+    the equal-area diameter of the sum, ``centre_mm`` the area-weighted and ``delta_lab`` the
+    texel-weighted mean; ``parts`` lists each part's material, UDIM tile, UV box, texels and
+    area. ``shape`` is the largest part's (the shape indices need one connected mask).
+    """
+    groups: dict[int, list[Mapping]] = {}
+    for r in records:
+        groups.setdefault(int(r[key]), []).append(r)
+    out = {}
+    for k, rs in groups.items():
+        if len(rs) == 1:
+            out[k] = dict(rs[0])
+            continue
+        rs = sorted(rs, key=lambda r: -int(r["texels"]))
+        area = np.array([float(r["area_mm2"]) for r in rs])
+        tex = np.array([int(r["texels"]) for r in rs], np.float64)
+        d = dict(rs[0])
+        total = float(area.sum())
+        d["area_mm2"] = round(total, 4)
+        d["diameter_mm"] = round(2.0 * float(np.sqrt(total / np.pi)), 4)
+        d["texels"] = int(tex.sum())
+        w = area / total if total > 0 else np.full(len(rs), 1.0 / len(rs))
+        d["centre_mm"] = [round(float(x), 3) for x in
+                          (np.array([r["centre_mm"] for r in rs]) * w[:, None]).sum(axis=0)]
+        d["delta_lab"] = [round(float(x), 3) for x in
+                          (np.array([r["delta_lab"] for r in rs]) * (tex / tex.sum())[:, None]).sum(axis=0)]
+        d["parts"] = [{"object": r.get("object"), "material": r.get("material"),
+                       "udim_tile": r.get("udim_tile"), "uv_bbox": r["uv_bbox"],
+                       "texels": int(r["texels"]), "area_mm2": r["area_mm2"]} for r in rs]
+        out[k] = d
     return out

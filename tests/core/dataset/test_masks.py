@@ -26,3 +26,15 @@ def test_instance_mask_keeps_ids_and_refuses_what_16_bits_cannot_hold():
         instance_mask_u16(ids)
     ok = instance_mask_u16(np.array([[0, 1], [65535, 2]]))
     assert ok.dtype == np.uint16 and ok[1, 0] == 65535
+
+
+def test_mask_file_names_say_stage_and_tile():
+    from core.dataset import mask_file_name
+
+    assert mask_file_name("Character", "instances") == "Character_instances.png"
+    assert mask_file_name("Body", "igh", tile=1002) == "Body_igh.1002.png"
+    assert mask_file_name("Character", "lentigo", stage=3) == "Character_stage0003_lentigo.png"
+    assert (mask_file_name("G8", "instances", tile=1001, stage=12)
+            == "G8_stage0012_instances.1001.png")
+    with pytest.raises(ValueError, match="stem"):
+        mask_file_name("a/b", "instances")
