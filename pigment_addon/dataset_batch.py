@@ -38,7 +38,7 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 TASK_SCRIPT = os.path.join(HERE, "dataset_task.py")
 _KEYS = {"scene", "objects", "variants", "seed", "presets", "preset", "count", "density_per_dm2",
-         "diameter_mm", "placement", "strength", "cameras", "render_clean", "retries"}
+         "diameter_mm", "placement", "strength", "stages", "cameras", "render_clean", "retries"}
 
 
 class ManifestError(ValueError):
@@ -92,6 +92,11 @@ def load_manifest(path: str) -> dict:
             raise ManifestError(f"manifest {path!r}: camera {c['name']!r}: resolution 16–8192 and "
                                 f"samples 1–4096 (integers), got {res!r}, {spp!r}")
         cams.append({"name": str(c["name"]), "resolution": res, "samples": spp})
+    stages = m.get("stages", 0)
+    if stages not in (0, None) and not (isinstance(stages, int) and not isinstance(stages, bool)
+                                        and 2 <= stages <= 200):
+        raise ManifestError(f"manifest {path!r}: stages = {stages!r}; allowed 0 (one still) or "
+                            "an integer 2 to 200 (growth stages)")
     d = m.get("diameter_mm", [3.0, 20.0])
     if not (isinstance(d, list) and len(d) == 2 and all(isinstance(x, (int, float)) for x in d)):
         raise ManifestError(f"manifest {path!r}: diameter_mm = {d!r}; expected [min, max] in mm")
@@ -101,7 +106,8 @@ def load_manifest(path: str) -> dict:
             "density_per_dm2": (None if m.get("density_per_dm2") is None else
                                 number("density_per_dm2", None, 0.0, 100.0, float)),
             "diameter_mm": [float(d[0]), float(d[1])], "placement": str(m.get("placement", "sun")),
-            "strength": number("strength", 1.0, 0.0, 2.0, float), "cameras": cams,
+            "strength": number("strength", 1.0, 0.0, 2.0, float), "stages": int(stages or 0),
+            "cameras": cams,
             "render_clean": bool(m.get("render_clean", False)),
             "retries": number("retries", 2, 0, 10)}
 
@@ -121,6 +127,8 @@ def plan_tasks(manifest: dict, out_dir: str) -> list[dict]:
                       "placement": manifest["placement"], "strength": manifest["strength"],
                       "cameras": manifest["cameras"],
                       "out_dir": os.path.join(out_dir, "variants", f"{k:04d}")})
+        if manifest.get("stages"):        # absent for stills: their task keys stay as they were
+            tasks[-1]["stages"] = manifest["stages"]
     for t in tasks:
         t["scene"] = manifest["scene"]
         t["key"] = hashlib.sha256(json.dumps({k: v for k, v in t.items() if k != "out_dir"},
@@ -164,6 +172,13 @@ def run_task(task: dict, python: str, blender: str | None = None, threads: int =
     return s
 
 
+def record_uid(variant: str, record: dict) -> str:
+    """``variant:texture:lesion_id`` (``texture`` = the mask stem, ``.tile`` for a UDIM tile),
+    ``:stage<k>`` added for a growth stage: unique per record of the dataset."""
+    uid = f"{variant}:{record.get('texture', record['object'])}:{record['lesion_id']}"
+    return uid + (f":stage{record['stage']}" if record.get("stage") else "")
+
+
 def merge(out_dir: str, summaries: list[dict]) -> tuple[dict, list[dict]]:
     """DIR-wide COCO and records from the variants' summaries (sorted, renumbered)."""
     import importlib
@@ -189,7 +204,7 @@ def merge(out_dir: str, summaries: list[dict]) -> tuple[dict, list[dict]]:
             for a in anns:
                 annotations.append(dict(a, image_id=first + a["image_id"]))
         for r in s["records"]:
-            records.append(dict(r, uid=f"{s['variant']}:{r['object']}:{r['lesion_id']}"))
+            records.append(dict(r, uid=record_uid(s["variant"], r)))
     return coco_dataset(images, annotations), records
 
 
