@@ -148,3 +148,88 @@ def test_the_shipped_example_manifest_is_valid(tmp_path):
     tasks = dataset_batch.plan_tasks(got, str(tmp_path / "out"))
     assert [t["variant"] for t in tasks][:2] == ["clean", "0000"] and len(tasks) == 9
     assert len({t["key"] for t in tasks}) == 9
+
+
+@pytest.fixture(scope="module")
+def growth(dataset):
+    """One lentigo variant baked in 3 growth stages on the same scene, one camera."""
+    d, _ = dataset
+    manifest = {"scene": "character.blend", "objects": ["Character"], "variants": 1, "seed": 3,
+                "presets": ["lentigo"], "count": 12, "diameter_mm": [8, 25], "stages": 3,
+                "retries": 0, "cameras": [{"name": "Camera_Face", "resolution": 96, "samples": 2}]}
+    (d / "growth.json").write_text(json.dumps(manifest))
+    r = _batch("--manifest", str(d / "growth.json"), "--out-dir", str(d / "growth"), "--workers", "1")
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    return d / "growth"
+
+
+def test_growth_stages_give_masks_records_and_coco_images_per_stage(growth):
+    from pycocotools.coco import COCO
+
+    sys.path.insert(0, ROOT)
+    from core.io import read_exr
+
+    coco = COCO(str(growth / "annotations.json"))
+    lesions = json.loads((growth / "lesions.json").read_text())
+    tex = sorted((im for im in coco.dataset["images"] if im["kind"] == "texture"),
+                 key=lambda im: im["stage"])
+    ren = sorted((im for im in coco.dataset["images"] if im["kind"] == "render"),
+                 key=lambda im: im["stage"])
+    assert [im["stage"] for im in tex] == [im["stage"] for im in ren] == [1, 2, 3]
+    assert all(im["stages"] == 3 for im in tex + ren)
+    by_stage = {}
+    for im in tex:
+        k = im["stage"]
+        assert im["file_name"] == f"variants/0000/textures/Character_pigment_growth_color.{k:04d}.png"
+        assert im["instances"] == f"variants/0000/masks/Character_stage{k:04d}_instances.png"
+        lid = np.rint(read_exr(growth / im["density"])["lesion_id"]).astype(np.int64)
+        assert (_png(growth / im["instances"]) == lid).all()
+        assert ((_png(growth / im["class_masks"]["lentigo"]) == 255) == (lid > 0)).all()
+        recs = {r["lesion_id"]: r for r in lesions if r["stage"] == k}
+        assert set(recs) == set(np.unique(lid[lid > 0]).tolist())
+        assert len(coco.getAnnIds(imgIds=[im["id"]])) == len(recs)
+        assert all(r["stages"] == 3 and r["uid"].endswith(f":stage{k}") for r in recs.values())
+        by_stage[k] = (recs, lid)
+    # ids are stable: a lesion of stage 1 lies where the lesion with its id lies at stage 3,
+    # and the lesions grow (measured diameter, as the targets scale by k/N)
+    r1, _ = by_stage[1]
+    r3, lid3 = by_stage[3]
+    common = sorted(set(r1) & set(r3))
+    assert len(common) >= 0.8 * len(r3)
+    for i in common:
+        row0, col0, row1, col1 = r1[i]["texel_bbox"]
+        assert (lid3[row0:row1, col0:col1] == i).sum() >= 0.8 * r1[i]["texels"]
+        assert r3[i]["target_diameter_mm"][0] == pytest.approx(3 * r1[i]["target_diameter_mm"][0],
+                                                               rel=0.02)
+    d1 = np.median([r1[i]["diameter_mm"] for i in common])
+    d2 = np.median([by_stage[2][0][i]["diameter_mm"] for i in common if i in by_stage[2][0]])
+    d3 = np.median([r3[i]["diameter_mm"] for i in common])
+    print("median measured diameter by stage", d1, d2, d3)
+    assert d1 < d2 < d3
+    # every stage is rendered at its own size: the rendered masks grow, and the render
+    # darkens inside the last stage's mask as the lesions grow
+    inst = [_png(growth / im["instances"]) > 0 for im in ren]
+    grey = [_png(growth / im["file_name"])[..., :3].astype(float).mean(axis=2) for im in ren]
+    assert inst[0].sum() < inst[1].sum() < inst[2].sum()
+    inside = [float(g[inst[2]].mean()) for g in grey]
+    print("render grey inside the stage-3 mask by stage", inside)
+    assert inside[0] > inside[2] + 1.0
+
+
+def test_a_bad_stages_value_is_refused_by_name(tmp_path):
+    (tmp_path / "m.json").write_text(json.dumps({"scene": "m.json", "stages": 1}))
+    r = _batch("--manifest", str(tmp_path / "m.json"), "--out-dir", str(tmp_path / "o"))
+    assert r.returncode == 1 and "stages = 1" in r.stderr and "2 to 200" in r.stderr
+
+
+def test_the_growth_example_manifest_is_valid(tmp_path):
+    sys.path.insert(0, os.path.join(ROOT, "pigment_addon"))
+    import dataset_batch
+
+    m = json.loads(open(os.path.join(ROOT, "sample_scenes", "dataset_manifest_growth.json")).read())
+    (tmp_path / "character.blend").write_bytes(b"")
+    m["scene"] = "character.blend"
+    (tmp_path / "m.json").write_text(json.dumps(m))
+    got = dataset_batch.load_manifest(str(tmp_path / "m.json"))
+    tasks = dataset_batch.plan_tasks(got, str(tmp_path / "out"))
+    assert got["stages"] == 6 and [t.get("stages") for t in tasks] == [None, 6, 6]
