@@ -32,14 +32,14 @@ task_mod = _load("pigment_dataset_task", os.path.join(ROOT, "pigment_addon", "da
 batch_mod = _load("pigment_dataset_batch", os.path.join(ROOT, "pigment_addon", "dataset_batch.py"))
 
 
-def _camera_and_light():
-    """A camera 0.6 m in front of the 0.12 m sphere (looking +Y) and a sun."""
+def _camera_and_light(z=0.0, distance=0.6):
+    """A camera ``distance`` m in front of the axis at height ``z`` (looking +Y) and a sun."""
     import math
 
     import bpy
 
     cam = bpy.data.objects.new("Camera_Front", bpy.data.cameras.new("Camera_Front"))
-    cam.location = (0.0, -0.6, 0.0)
+    cam.location = (0.0, -distance, z)
     cam.rotation_euler = (math.pi / 2, 0.0, 0.0)
     bpy.context.scene.collection.objects.link(cam)
     sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
@@ -47,9 +47,10 @@ def _camera_and_light():
     bpy.context.scene.collection.objects.link(sun)
 
 
-def _run(folder, obj, **over):
-    _camera_and_light()
-    task = {"variant": "0000", "out_dir": os.path.join(folder, "out"), "objects": [obj.name],
+def _run(folder, obj, camera=(0.0, 0.6), **over):
+    _camera_and_light(*camera)
+    objs = [o.name for o in obj] if isinstance(obj, tuple) else [obj.name]
+    task = {"variant": "0000", "out_dir": os.path.join(folder, "out"), "objects": objs,
             "preset": "lentigo", "count": 40, "density_per_dm2": None, "diameter_mm": [10, 22],
             "seed": 5, "placement": "all", "strength": 1.0,
             "cameras": [{"name": "Camera_Front", "resolution": 64, "samples": 1}], **over}
@@ -144,6 +145,34 @@ def test_daz_tiled_image_gives_one_texture_and_mask_set_per_tile(addon, tmp_path
             for im in textures}
     for r in recs:
         assert (np.rint(maps[r["udim_tile"]]) == r["lesion_id"]).sum() == r["texels"]
+
+
+def test_daz_face_lips_ears_share_one_texture_and_records_name_the_material_under_them(
+        addon, tmp_path):
+    obj, tiles = chars.daz_g8_udim(str(tmp_path))
+    out, s = _run(str(tmp_path), obj)
+    textures, recs = _check(out, s, lambda r: tiles[r["material"]])
+    face = [im for im in textures if im["udim_tile"] == 1001]
+    assert len(face) == 1 and set(face[0]["materials"]) == {"Face", "Lips", "Ears"}
+    on_face = {r["material"] for r in recs if r["udim_tile"] == 1001}
+    print("materials of the lesions on the face map", on_face)
+    assert on_face <= {"Face", "Lips", "Ears"} and len(on_face) >= 2
+    assert all(r["material"] in r["materials"] for r in recs)
+
+
+def test_metahuman_head_and_body_objects_are_one_run_with_a_texture_each(addon, tmp_path):
+    head, body = chars.metahuman_head_and_body(str(tmp_path))
+    out, s = _run(str(tmp_path), (head, body), camera=(1.5, 0.8))
+    mats = {"head_lod0_mesh": "head_shader", "body_lod0_mesh": "body_shader"}
+    textures, recs = _check(out, s, lambda r: 1001)
+    assert {(im["object"], im["material"]) for im in textures} == set(mats.items())
+    assert all(mats[r["object"]] == r["material"] for r in recs)
+    assert {r["object"] for r in recs} == set(mats)
+    # one draw: lesion ids are unique over both objects except where a lesion crosses the neck
+    per_obj = {o: {r["lesion_id"] for r in recs if r["object"] == o} for o in mats}
+    assert all(r["instance_id"] == r["lesion_id"] for r in recs)
+    print("lesions on head, body, both:", len(per_obj["head_lod0_mesh"]),
+          len(per_obj["body_lod0_mesh"]), len(per_obj["head_lod0_mesh"] & per_obj["body_lod0_mesh"]))
 
 
 def test_growth_stages_on_a_several_material_character_are_refused_by_name(addon, tmp_path):
