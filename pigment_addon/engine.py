@@ -2,9 +2,8 @@
 
 Operators and the batch script build a ``RunOptions`` and call ``start()``; a
 job's ``advance(max_seconds)`` runs one chunk (modal operators call it on
-timer ticks, background runs loop over it). A growth bake runs the same
-lesions (same seed, so the same sites and per-lesion draws) with every diameter
-scaled to each stage.
+timer ticks, background runs loop over it). A growth bake simulates the
+lesions once and takes every stage from that run (core TargetsJob ``stages``).
 """
 from __future__ import annotations
 
@@ -106,10 +105,11 @@ class Job:
 
     ``advance(max_seconds)`` returns True when done; ``results`` then holds one
     ``core.surface_lesions.TextureResult`` per stage, smallest first (the last
-    is the full-size lesions). A stage k of N is the same seed (same sites and
-    per-lesion draws) with every lesion diameter scaled by k/N (or, with
-    explicit steps, the steps scaled by k/N); lesions that meet while growing
-    merge from that stage on.
+    is the full-size lesions, the same as a still with these settings). The
+    stages come from one simulation (``core.surface.pipeline.TargetsJob``
+    ``stages``): stage k of N shows every lesion at the step where it had k/N of
+    its final diameter by the growth calibration (with explicit steps, at k/N of
+    the steps); lesions that meet while growing show separate before they touch.
     """
 
     def __init__(self, mesh, base_rgb, encoding, settings, stages: int = 0, targets=None):
@@ -120,30 +120,21 @@ class Job:
         self.settings = settings
         self.stages = int(stages)
         self.results: list = []
-        self._pending = self._stage_settings() if self.stages > 1 else [settings]
-        self._total = len(self._pending)
+        self._pending = [settings]
         self._job = None
         self.seconds = 0.0
         self.cancelled = False
         self._warm = None            # (thread, stop event) of warm_texture
 
-    def _stage_settings(self) -> list:
-        out = []
-        st = self.settings
-        d0, d1 = st.diameter_mm
-        for k in range(1, self.stages + 1):
-            f = k / self.stages
-            if st.steps:
-                out.append(replace(st, steps=max(1, int(round(st.steps * f)))))
-            else:
-                f = max(f, 0.2 / d0)  # core's smallest diameter is 0.2 mm
-                out.append(replace(st, diameter_mm=(d0 * f, d1 * f)))
-        return out
+    def stage_fractions(self) -> tuple:
+        """The growth stages of one run: k/N for k = 1 … N (() for a still)."""
+        return tuple(k / self.stages for k in range(1, self.stages + 1)) if self.stages > 1 else ()
 
     @property
     def progress(self) -> float:
-        inner = 0.0 if self._job is None else float(getattr(self._job, "progress", 0.0))
-        return min(1.0, (len(self.results) + inner) / self._total)
+        if self.results:
+            return 1.0
+        return 0.0 if self._job is None else min(1.0, float(getattr(self._job, "progress", 0.0)))
 
     def warm_texture(self, fmt: str, alpha: bool) -> None:
         """Compress the base colour's PNG rows in a background thread while the job runs
@@ -189,16 +180,18 @@ class Job:
                 return True
             if self.targets is not None:
                 self._job = surface_lesions.TargetsJob(self.mesh, self.targets,
-                                                       self._pending.pop(0))
+                                                       self._pending.pop(0),
+                                                       stages=self.stage_fractions())
             else:
                 self._job = surface_lesions.LesionJob(self.mesh, self.base_rgb, self.encoding,
-                                                      self._pending.pop(0))
+                                                      self._pending.pop(0),
+                                                      stages=self.stage_fractions())
         done = self._job.advance(max_seconds)
         self.seconds += time.perf_counter() - t0
         if not done:
             return False
-        self.results.append(self._job.results() if self.targets is not None
-                            else self._job.result())
+        stages = self._job.stage_results()       # per stage, one result per target
+        self.results.extend(st if self.targets is not None else st[0] for st in stages)
         self._job = None
         return not self._pending
 

@@ -219,6 +219,10 @@ class SimulationJob:
         self.mask, self.snapshot_every = mask, snapshot_every
         self.step_index = 0
         self.snapshots: list[tuple[int, np.ndarray]] = []
+        # (step, M) after every interval when set to a list (growth stages from one run,
+        # core.surface.simulate.ClusterRun): the intervals themselves are not changed, so
+        # recording changes no result (tested)
+        self.history: list[tuple[int, np.ndarray]] | None = None
         self.substeps = stability_substeps(params, on_unstable)
         self._elapsed = 0.0
         self._seed = int(seed)
@@ -391,6 +395,10 @@ class SimulationJob:
             self.step_index += n
             if self.snapshot_every and self.step_index % self.snapshot_every == 0:
                 self.snapshots.append((self.step_index, self._field("M")))
+                if self.history is not None:
+                    self.history.append(self.snapshots[-1])
+            elif self.history is not None:
+                self.history.append((self.step_index, self._field("M")))
             if time.perf_counter() - t0 >= max_seconds:
                 break
         self._elapsed += time.perf_counter() - t0

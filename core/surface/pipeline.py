@@ -50,8 +50,8 @@ from .outputs import compute_maps, map_names, write_maps
 from .placement import body_region_of_points, place_sites
 from .resample import ClusterTexels, PatchField, SurfaceGeometry, SurfaceIndex, merge_clusters, resample_cluster
 from .settings import LesionSettings, PatchSpec, TextureResult
-from .simulate import (ClusterRun, PresetSimulator, SimulatedCluster, colour_variation_term,
-                       irregularity_term, simulate_cluster)
+from .simulate import (ClusterRun, PresetSimulator, SimulatedCluster, check_stages,
+                       colour_variation_term, irregularity_term, simulate_cluster)
 from .texels import MeshArrays
 
 __all__ = ["LesionSettings", "TextureResult", "PatchSpec", "TextureTarget", "Placement",
@@ -284,10 +284,19 @@ class TargetsJob:
     simulator : object, optional
         Advanced/testing: the protocol of :class:`core.surface.simulate.PresetSimulator`
         (default: the preset's model).
+    stages : sequence of float, optional
+        Growth stages from one simulation (thesis §4.4): increasing fractions ending at 1
+        (stage k of N: k/N). Every cluster is simulated once and recorded at each stage's
+        step (:meth:`core.surface.simulate.ClusterRun.stage_steps`); each stage is then
+        resampled and composited from its record with the last stage's M_max (one colour
+        scale over the sequence). :meth:`stage_results` gives them; the last stage is the
+        still of the same settings, byte for byte.
     """
 
     def __init__(self, mesh: MeshArrays, targets: Sequence[TextureTarget],
-                 settings: LesionSettings = LesionSettings(), simulator=None):
+                 settings: LesionSettings = LesionSettings(), simulator=None,
+                 stages: Sequence[float] = ()):
+        self.stages = check_stages(stages)
         if not isinstance(mesh, MeshArrays):
             raise ValueError(f"mesh must be a MeshArrays, got {type(mesh).__name__}")
         self.targets = list(targets)
@@ -303,6 +312,7 @@ class TargetsJob:
         self._slice = 0.05
         self._cancelled = False
         self._results: list[TextureResult] | None = None
+        self._stage_results: list[list[TextureResult]] = []
         self._gen = self._run()
 
     def cancel(self) -> None:
@@ -333,6 +343,12 @@ class TargetsJob:
             raise RuntimeError("result() called before advance() returned True")
         return self._results
 
+    def stage_results(self) -> list[list[TextureResult]]:
+        """With ``stages``: per stage, smallest first, one TextureResult per target (the
+        last stage is :meth:`results`); without: ``[results()]``."""
+        final = self.results()
+        return self._stage_results[:-1] + [final] if self.stages else [final]
+
 
     # the driver: the stages in order, yielding progress between slices ----------------------
     def _run(self) -> Iterator[float]:
@@ -353,13 +369,16 @@ class TargetsJob:
 
         M_d = float(sim.M_d)
         gathered = LesionTexels(len(geos), placement.exclusion is not None, len(placement))
+        early = [LesionTexels(len(geos), placement.exclusion is not None, len(placement))
+                 for _ in self.stages[:-1]]        # growth stages before the last (the still)
+        stage_steps = [[] for _ in early]
         steps_run, texel_mm = [], []
         total_work = sum(c.spec.steps * c.spec.shape[0] * c.spec.shape[1] for c in clusters) or 1
         done_work = 0
         for ci, cl in enumerate(clusters):
             t0 = time.perf_counter()
             work = cl.spec.steps * cl.spec.shape[0] * cl.spec.shape[1]
-            run = ClusterRun(cl, sim, st)
+            run = ClusterRun(cl, sim, st, self.stages)
             base_frac = 0.02 + 0.88 * done_work / total_work
             while not run.advance(min(0.05, self._slice)):
                 timings["simulation"] += time.perf_counter() - t0
@@ -370,6 +389,9 @@ class TargetsJob:
             timings["simulation"] += time.perf_counter() - t0
             done_work += work
             t0 = time.perf_counter()
+            for g, sc, ss in zip(early, simulated.stages or (), stage_steps):
+                g.add(resample(geos, cl, sc, M_d, st, placement.exclusion), cl, sc.steps)
+                ss.append(sc.steps)
             rc = resample(geos, cl, simulated, M_d, st, placement.exclusion)
             gathered.add(rc, cl, simulated.steps)
             if rc.field is not None:
@@ -385,21 +407,49 @@ class TargetsJob:
             timings["rasterisation"] += time.perf_counter() - t0
             yield 0.02 + 0.88 * done_work / total_work
 
+        results, M_max = self._finish(gathered, placement, geos, clusters, steps_run, texel_mm,
+                                      warnings, timings, t_all, None)
+        yield 0.95
+        for k, (g, ss) in enumerate(zip(early, stage_steps)):   # the stages, from the same run
+            stage = self._finish(g, placement, geos, clusters, ss, texel_mm, warnings, timings,
+                                 None, M_max)[0]
+            for r in stage:
+                r.report.update(stage=k + 1, stages=len(self.stages))
+            self._stage_results.append(stage)
+            yield 0.95 + 0.05 * (k + 1) / len(self.stages)
+        if self.stages:
+            timings["total"] = time.perf_counter() - t_all
+            for r in results:
+                r.report.update(stage=len(self.stages), stages=len(self.stages))
+        self._stage_results.append(results)
+        self._results = results
+        self.progress = 1.0
+        yield 1.0
+
+
+    def _finish(self, gathered: "LesionTexels", placement: Placement, geos, clusters, steps_run,
+                texel_mm, warnings, timings: dict, t_all: float | None,
+                M_max: float | None) -> tuple[list[TextureResult], float | None]:
+        """Stages 5–6 and the report for the gathered texels of one simulation state (the
+        still, or one growth stage with the still's ``M_max``): one TextureResult per target."""
+        st, sim = self.settings, self.simulator
+        M_d = float(sim.M_d)
         t0 = time.perf_counter()
         merged = [gathered.merged(i, M_d) for i in range(len(geos))]
         sizes = gathered.lesion_sizes()
-        M_max = common_M_max(merged, M_d)
+        if M_max is None:            # (growth stages share the last stage's)
+            M_max = common_M_max(merged, M_d)
         timings["rasterisation"] += time.perf_counter() - t0
 
         per_target = [composite(target, merged[i], sizes, sim.colour, st, M_d, M_max, timings)[0]
                       for i, target in enumerate(self.targets)]
-        yield 0.93
 
         t0 = time.perf_counter()
         for geo, maps, mt in zip(geos, per_target, merged):
             pad(geo, maps, mt, st.padding)
         timings["padding"] += time.perf_counter() - t0
-        timings["total"] = time.perf_counter() - t_all
+        if t_all is not None:
+            timings["total"] = time.perf_counter() - t_all
 
         specs = [c.spec for c in clusters]
         n = len(placement)
@@ -429,9 +479,7 @@ class TargetsJob:
                           merged_seeds=int(n - lesions) if n else 0,
                           texels_changed=int(np.count_nonzero(maps["footprint"])))
             results.append(TextureResult(maps, report, self.targets[i].name))
-        self._results = results
-        self.progress = 1.0
-        yield 1.0
+        return results, M_max
 
 
 class LesionJob(TargetsJob):
@@ -439,8 +487,9 @@ class LesionJob(TargetsJob):
     TextureResult."""
 
     def __init__(self, mesh: MeshArrays, base_rgb: np.ndarray, encoding: str,
-                 settings: LesionSettings = LesionSettings(), simulator=None):
-        super().__init__(mesh, [TextureTarget(base_rgb, encoding)], settings, simulator)
+                 settings: LesionSettings = LesionSettings(), simulator=None,
+                 stages: Sequence[float] = ()):
+        super().__init__(mesh, [TextureTarget(base_rgb, encoding)], settings, simulator, stages)
         self.base = self.bases[0]
         self.encoding = encoding
 

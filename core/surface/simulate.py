@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -21,7 +22,7 @@ from .clusters import Cluster
 from .settings import LesionSettings, PatchSpec
 
 __all__ = ["irregularity_term", "colour_variation_term", "PresetSimulator", "SizeStop",
-           "ClusterRun", "SimulatedCluster", "simulate_cluster"]
+           "ClusterRun", "SimulatedCluster", "simulate_cluster", "check_stages"]
 
 
 def irregularity_term(term, irregularity: float):
@@ -187,10 +188,14 @@ class SizeStop:
 
 @dataclass
 class SimulatedCluster:
-    """A cluster's simulated grid: M (float32, the cluster's PatchSpec shape) and the steps run."""
+    """A cluster's simulated grid: M (float32, the cluster's PatchSpec shape) and the steps run.
+
+    ``stages`` (growth stages from one run, :class:`ClusterRun`): the cluster at each asked
+    stage, smallest first; the last is this grid itself."""
 
     M: np.ndarray
     steps: int
+    stages: list | None = None
 
 
 class ClusterRun:
@@ -200,13 +205,18 @@ class ClusterRun:
     ``progress`` runs 0..1; :meth:`result` gives the :class:`SimulatedCluster`.
     """
 
-    def __init__(self, cl: Cluster, simulator, settings: LesionSettings):
+    def __init__(self, cl: Cluster, simulator, settings: LesionSettings,
+                 stages: Sequence[float] = ()):
         self.cluster = cl
         self.stop = SizeStop.for_cluster(cl, simulator, settings)
         every = self.stop.snapshot_every(cl.spec.steps) if self.stop is not None else None
         self.job = simulator.job(cl.spec, snapshot_every=every)
         self._rounds = 0
         self._result: SimulatedCluster | None = None
+        self.stages = check_stages(stages)
+        self._simulator, self._explicit_steps = simulator, settings.steps is not None
+        if self.stages:
+            self.job.history = []     # M after every interval (the intervals are not changed)
 
     @property
     def progress(self) -> float:
@@ -230,6 +240,8 @@ class ClusterRun:
                 if self.stop is not None:
                     M, steps = self.stop.pick(self.job.snapshots, M, steps)
                 self._result = SimulatedCluster(M, steps)
+                if self.stages:
+                    self._result.stages = self._stage_grids(M, steps)
                 return True
             if time.perf_counter() >= end:
                 return False
@@ -238,6 +250,54 @@ class ClusterRun:
         if self._result is None:
             raise RuntimeError("ClusterRun.result() called before advance() returned True")
         return self._result
+
+    def stage_steps(self, steps: int) -> list[int]:
+        """The step of each stage for a run that ended at ``steps`` (thesis §4.4 growth).
+
+        Stage fraction f: with explicit steps, f·steps; else the growth calibration's steps
+        for f × the cluster's largest diameter (at least 0.2 mm) relative to its steps for
+        the whole diameter, times ``steps`` (so a lesion that grew faster or slower than the
+        calibration, :class:`SizeStop`, keeps its own pace). Non-decreasing, at most ``steps``.
+        """
+        spec = self.cluster.spec
+        full = max(1, int(spec.steps))
+        dmax = float(np.max(spec.diameters_mm))
+        out, last = [], 0
+        for f in self.stages:
+            if f >= 1.0:
+                t = steps
+            elif self._explicit_steps:
+                t = max(1, int(round(steps * f)))
+            else:
+                s_f = self._simulator.steps(max(dmax * f, 0.2), spec.elements_per_mm, spec.element_scale)
+                t = max(1, int(round(steps * min(1.0, s_f / full))))
+            last = min(max(t, last), steps)
+            out.append(last)
+        return out
+
+    def _stage_grids(self, M_final: np.ndarray, steps: int) -> list[SimulatedCluster]:
+        """The cluster at each stage: the recorded M nearest to the stage's step (recorded
+        after every interval, so at most 2 steps away), the final grid for the last."""
+        hist = [(s, m) for s, m in (getattr(self.job, "history", None) or []) if s <= steps]
+        self.job.history = None
+        out = []
+        for t in self.stage_steps(steps):
+            if t >= steps or not hist:        # (a simulator without history: the final grid)
+                out.append(SimulatedCluster(M_final, steps))
+                continue
+            s, m = min(hist, key=lambda sm: (abs(sm[0] - t), sm[0]))
+            out.append(SimulatedCluster(np.asarray(m, dtype=np.float32), int(s)))
+        return out
+
+
+def check_stages(stages: Sequence[float]) -> tuple[float, ...]:
+    """Growth-stage fractions: increasing, in (0, 1], the last 1 (the still); () for none."""
+    st = tuple(float(f) for f in stages)
+    if st and (not all(0.0 < f <= 1.0 for f in st) or st[-1] != 1.0
+               or any(b <= a for a, b in zip(st, st[1:]))):
+        raise ValueError(f"stages = {stages!r} must be increasing fractions in (0, 1] ending at 1 "
+                         "(stage k of N: k/N)")
+    return st
 
 
 def simulate_cluster(cl: Cluster, simulator, settings: LesionSettings) -> SimulatedCluster:
