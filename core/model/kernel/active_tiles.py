@@ -20,8 +20,12 @@ SLACK = 1   # tiles a new box is grown by on each side where there is room (see 
 
 
 def _tile_any(a: np.ndarray) -> np.ndarray:
+    """Tiles of ``a`` holding a non-zero element (bitwise ORs of integer flags stay integer:
+    no cast to bool of the whole box, about twice as fast as logical_or per interval)."""
     rs, cs = np.arange(0, a.shape[0], TILE), np.arange(0, a.shape[1], TILE)
-    return np.logical_or.reduceat(np.logical_or.reduceat(a, rs, axis=0), cs, axis=1)
+    if a.dtype == bool or a.dtype.kind not in "iu":
+        return np.logical_or.reduceat(np.logical_or.reduceat(a, rs, axis=0), cs, axis=1)
+    return np.bitwise_or.reduceat(np.bitwise_or.reduceat(a, rs, axis=0), cs, axis=1) != 0
 
 
 def mark_tiles(active: np.ndarray, r0: int, c0: int, a: np.ndarray) -> None:
@@ -71,17 +75,17 @@ class ActiveTiles:
         self.active = active | self.forced_tiles
 
     def _dilate(self, t: np.ndarray) -> np.ndarray:
+        """Tiles within one tile (8-neighbourhood) of ``t``, wrapping on a periodic grid
+        (slices, not np.roll: this runs every interval on a small array)."""
         out = t.copy()
         for axis in (0, 1):
             src = out.copy()
+            o, s = (out, src) if axis == 0 else (out.T, src.T)
+            o[1:] |= s[:-1]
+            o[:-1] |= s[1:]
             if self._periodic:
-                out |= np.roll(src, 1, axis) | np.roll(src, -1, axis)
-            elif axis == 0:
-                out[1:] |= src[:-1]
-                out[:-1] |= src[1:]
-            else:
-                out[:, 1:] |= src[:, :-1]
-                out[:, :-1] |= src[:, 1:]
+                o[0] |= s[-1]
+                o[-1] |= s[0]
         return out
 
     def plan(self, extra_tiles: np.ndarray | None, mode: str) -> list | None:
