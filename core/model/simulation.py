@@ -175,7 +175,10 @@ class SimulationJob:
     """A simulation advanced in chunks, for user interfaces (thesis §4.3–4.4).
 
     Same arguments as :func:`run`. Call :meth:`advance` until it returns True,
-    then :meth:`result`. ``progress`` is the fraction of steps done. The stepping
+    then :meth:`result`. ``progress`` is the fraction of steps done. Set ``history``
+    to a list to have ``(step, M)`` appended after every interval (at most
+    ``FLUSH_EVERY`` steps apart; growth stages of one run, thesis §4.4): it does not
+    change how the steps are cut into intervals, so no result changes. The stepping
     threads are stopped when the job finishes, by :meth:`close` (call it when
     abandoning a job early), or when the job is garbage collected.
     """

@@ -48,14 +48,15 @@ from .composite import (CompositedTexels, MergedTexels, colour_texels, common_M_
                         lesion_shades, pad_maps)
 from .outputs import compute_maps, map_names, write_maps
 from .placement import body_region_of_points, place_sites
-from .resample import ClusterTexels, PatchField, SurfaceGeometry, SurfaceIndex, merge_clusters, resample_cluster
+from .resample import (ClusterTexels, PatchField, SurfaceGeometry, SurfaceIndex, merge_clusters, patch_field,
+                       patch_texels, resample_cluster, sample_patch)
 from .settings import LesionSettings, PatchSpec, TextureResult
 from .simulate import (ClusterRun, PresetSimulator, SimulatedCluster, check_stages,
                        colour_variation_term, irregularity_term, simulate_cluster)
 from .texels import MeshArrays
 
 __all__ = ["LesionSettings", "TextureResult", "PatchSpec", "TextureTarget", "Placement",
-           "ResampledCluster", "LesionTexels", "place", "cluster", "simulate", "resample",
+           "ResampledCluster", "LesionTexels", "place", "cluster", "simulate", "resample", "resample_stages",
            "composite", "pad", "write", "TargetsJob", "LesionJob", "texture_lesions",
            "texture_lesions_targets", "Cancelled", "irregularity_term", "colour_variation_term",
            "lesion_shades"]
@@ -166,6 +167,28 @@ def resample(geos: Sequence[SurfaceGeometry], cl: Cluster, simulated: SimulatedC
     fld, tex = resample_cluster(list(geos), cl, simulated.M, M_d, settings.normal_agreement,
                                 vertex_exclusion=exclusion)
     return ResampledCluster(fld, tex)
+
+
+def resample_stages(geos: Sequence[SurfaceGeometry], cl: Cluster, grids: Sequence[SimulatedCluster],
+                    M_d: float, settings: LesionSettings,
+                    exclusion: np.ndarray | None = None) -> list[ResampledCluster]:
+    """Stage 4 for several grids of one cluster (growth stages of one run, thesis §4.4): the
+    patch's texels are found once; each grid is prepared and sampled there as
+    :func:`resample` does (the same arrays, grid by grid)."""
+    geos = list(geos)
+    cand = geos[0].index.connected_candidates(cl.centre, cl.radius_mm, cl.seed_tris) if geos else None
+    texels = [patch_texels(g, cl, settings.normal_agreement, cand) for g in geos]
+    sizes = [t.mm_per_texel for t in texels if t.flat.size]
+    if not sizes:
+        empty = [ClusterTexels.empty(exclusion is not None) for _ in geos]
+        return [ResampledCluster(None, list(empty)) for _ in grids]
+    tmm = float(np.median(np.concatenate(sizes)))
+    out = []
+    for sc in grids:
+        fld = patch_field(cl, sc.M, M_d, tmm)
+        out.append(ResampledCluster(fld, [sample_patch(g, cl, fld, t, M_d, exclusion)
+                                          for g, t in zip(geos, texels)]))
+    return out
 
 
 class LesionTexels:
@@ -389,10 +412,13 @@ class TargetsJob:
             timings["simulation"] += time.perf_counter() - t0
             done_work += work
             t0 = time.perf_counter()
-            for g, sc, ss in zip(early, simulated.stages or (), stage_steps):
-                g.add(resample(geos, cl, sc, M_d, st, placement.exclusion), cl, sc.steps)
-                ss.append(sc.steps)
-            rc = resample(geos, cl, simulated, M_d, st, placement.exclusion)
+            if self.stages:        # the patch's texels found once for every stage
+                *rcs, rc = resample_stages(geos, cl, simulated.stages, M_d, st, placement.exclusion)
+                for g, sc, ss, r in zip(early, simulated.stages, stage_steps, rcs):
+                    g.add(r, cl, sc.steps)
+                    ss.append(sc.steps)
+            else:
+                rc = resample(geos, cl, simulated, M_d, st, placement.exclusion)
             gathered.add(rc, cl, simulated.steps)
             if rc.field is not None:
                 if rc.field.clipped:

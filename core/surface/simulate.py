@@ -7,7 +7,10 @@ The default simulator runs the preset's model (:mod:`core.model.simulation`) on 
 diameter (:func:`core.model.growth.steps_for_diameter`). A lone lesion is held to that diameter: the
 earliest M snapshot at size, or the run continued while it is short: the stop rule
 :class:`SizeStop`. :class:`ClusterRun` is one cluster's simulation in slices (the chunked
-driver's unit of work); :func:`simulate_cluster` runs it in one call.
+driver's unit of work); :func:`simulate_cluster` runs it in one call. With growth ``stages``
+(a bake), :class:`ClusterRun` also records M after every interval of the same run and keeps,
+for each stage, the record at the stage's step (:meth:`ClusterRun.stage_steps`): one
+simulation gives every stage, and the last stage is the still.
 """
 from __future__ import annotations
 

@@ -97,3 +97,26 @@ def test_bad_stages_are_named(bad):
         check_stages(bad)
     with pytest.raises(ValueError, match="stages"):
         TargetsJob(grid_plane(4), [TextureTarget(flat_base(64), "srgb")], stages=bad)
+
+
+def test_resampling_stages_together_gives_each_grid_what_resample_gives_it():
+    from core.surface.pipeline import resample, resample_stages
+    from core.surface.resample import SurfaceGeometry, SurfaceIndex
+
+    mesh = grid_plane(10, two_islands=False)
+    st = _points((0.0, 0.0, 0.0), d=(9.0, 9.0)).validate()
+    sim = PresetSimulator(st)
+    (cl,) = cluster(place(mesh, st), st, sim)
+    run = ClusterRun(cl, sim, st, (0.5, 1.0))
+    while not run.advance(1.0):
+        pass
+    geo = SurfaceGeometry.build(mesh, (256, 256), None, None, SurfaceIndex.build(mesh))
+    together = resample_stages([geo], cl, run.result().stages, sim.M_d, st)
+    for sc, rc in zip(run.result().stages, together):
+        alone = resample([geo], cl, sc, sim.M_d, st)
+        np.testing.assert_array_equal(alone.field.dev, rc.field.dev)
+        for a, b in zip(alone.texels, rc.texels):
+            np.testing.assert_array_equal(a.flat, b.flat)
+            np.testing.assert_array_equal(a.mval, b.mval)
+            np.testing.assert_array_equal(a.local_id, b.local_id)
+    assert together[0].texels[0].flat.size < together[1].texels[0].flat.size
