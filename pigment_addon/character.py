@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import engine, image_files, material_io, mesh_io
-from ..core.surface.outputs import write_maps
+from ..core.surface.outputs import reencoded_rgb, write_maps
 from .mesh_io import PigmentInputError
 
 __all__ = ["Part", "ObjectRead", "CharacterPlan", "needed", "plan", "write", "wire",
@@ -341,10 +341,10 @@ def write(cp: CharacterPlan) -> None:
     for part, res in zip(cp.parts, results):
         cname, dname = part_files(part)
         cpath, dpath = os.path.join(cp.out_dir, cname), os.path.join(cp.out_dir, dname)
-        rgb = res.maps["rgb"]
+        maps = res.maps
         if part.encoding == "linear" and part.fmt != "EXR" and not is_data_colourspace(part.colourspace):
-            rgb[..., :3] = linear_to_srgb(rgb[..., :3])
-        write_maps(res.maps, cpath, dpath, part.fmt, part.alpha)
+            maps = reencoded_rgb(maps, linear_to_srgb)
+        write_maps(maps, cpath, dpath, part.fmt, part.alpha)
         part.written = (cpath, dpath)
     cp.timings["write_s"] = time.perf_counter() - t0
 

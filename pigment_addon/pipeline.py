@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import engine, image_files, material_io, mesh_io
-from ..core.surface.outputs import CHROMOPHORE_MAPS, chromophore_path, write_maps
+from ..core.surface.outputs import CHROMOPHORE_MAPS, chromophore_path, reencoded_rgb, write_maps
 from .mesh_io import PigmentInputError
 
 ATLAS_UV = "Pigment Atlas"
@@ -271,11 +271,11 @@ def write_files(plan: Plan) -> None:
     for i, res in enumerate(plan.job.results):
         cname, dname = file_names(obj.name, plan.fmt, i + 1 if stages else None)
         cpath, dpath = os.path.join(plan.out_dir, cname), os.path.join(plan.out_dir, dname)
-        rgb = res.rgb
+        maps = res.maps
         if _srgb_again(plan):
             # a 16-bit PNG that Blender linearised on load: store it sRGB-encoded again
-            rgb[..., :3] = linear_to_srgb(rgb[..., :3])
-        write_maps(res.maps, cpath, dpath, plan.fmt, plan.alpha)
+            maps = reencoded_rgb(maps, linear_to_srgb)
+        write_maps(maps, cpath, dpath, plan.fmt, plan.alpha)
         written.append((cpath, dpath, *_chromophore_file(res, dpath)))
     if stages and not plan.pack:
         _remove_stale(plan.out_dir, obj.name, plan.fmt, len(written))

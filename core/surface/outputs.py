@@ -9,7 +9,11 @@ A registry in colour-science's style: :data:`OUTPUT_MAPS` maps a map's name to a
 
 Adding a map is one entry: ``OUTPUT_MAPS["name"] = OutputMap(function, channels, text)``,
 ``function(texels: CompositedTexels) -> (H, W) or (H, W, C) array`` (a new array, exact
-healthy values away from the lesions, so padding and the image edges stay clean).
+healthy values away from the lesions, so padding and the image edges stay clean). The
+built-in maps but the chromophores are :class:`core.surface.tiles.TiledMap`: the healthy
+value (or the base colour, by reference) plus the 64² tiles the lesions touched, so a click's
+memory and work follow the changed area; they read, pad and write like the dense arrays they
+stand for, bit for bit (``np.asarray(m)`` is the dense map).
 
 The chromophore maps ``melanin`` and ``hemoglobin`` (issue 15; docs/colour.md) are the
 volume fractions of the biophysical skin model that explain each texel's final colour,
@@ -32,9 +36,11 @@ import numpy as np
 from ..io.exr import write_exr
 from ..io.images import write_texture
 from .composite import CompositedTexels
+from .tiles import TiledMap
 
 __all__ = ["OutputMap", "OUTPUT_MAPS", "REQUIRED_MAPS", "CHROMOPHORE_MAPS", "chromophore_maps",
-           "chromophore_path", "map_names", "compute_maps", "data_channels", "write_maps"]
+           "chromophore_path", "map_names", "compute_maps", "data_channels", "reencoded_rgb",
+           "write_maps"]
 
 
 @dataclass(frozen=True)
@@ -44,7 +50,8 @@ class OutputMap:
     Attributes
     ----------
     compute : function(CompositedTexels) -> ndarray, the full-size map.
-    channels : names of the data EXR's channels that store the map (each a float32 copy);
+    channels : names of the data EXR's channels that store the map (cast to float32 a band
+        of rows at a time by the writer);
         ``()`` for the maps written to files of their own: the colour texture, and the
         chromophore maps (the visible chromophore EXR, :func:`write_maps`).
     description : one line for the panel and ``--help``.
@@ -55,31 +62,32 @@ class OutputMap:
     description: str
 
 
-def colour_map(t: CompositedTexels) -> np.ndarray:
-    """(H, W, C) float32: the base colour with the lesions, same encoding and alpha."""
-    out = np.array(t.base, dtype=np.float32, copy=True)      # a new array: input untouched
-    out[t.rows, t.cols, :3] = t.new_px
+def colour_map(t: CompositedTexels) -> TiledMap:
+    """(H, W, C) float32: the base colour with the lesions, same encoding and alpha; the
+    base held by reference with the changed tiles (:class:`core.surface.tiles.TiledMap`)."""
+    out = TiledMap(t.base.shape, np.float32, background=t.base)     # the input untouched
+    out.scatter(t.rows, t.cols, t.new_px, channels=slice(0, 3))
     return out
 
 
-def density_map(t: CompositedTexels) -> np.ndarray:
+def density_map(t: CompositedTexels) -> TiledMap:
     """(H, W) float32 melanosome concentration M (thesis §4.3); exactly M_d where healthy."""
-    out = np.full(t.shape, t.M_d, np.float32)
-    out[t.rows, t.cols] = t.mval
+    out = TiledMap(t.shape, np.float32, fill=np.float32(t.M_d))
+    out.scatter(t.rows, t.cols, t.mval)
     return out
 
 
-def lesion_id_map(t: CompositedTexels) -> np.ndarray:
+def lesion_id_map(t: CompositedTexels) -> TiledMap:
     """(H, W) int32 lesion id, 0 = none; seeds that merged share one id."""
-    out = np.zeros(t.shape, np.int32)
-    out[t.rows, t.cols] = t.ids
+    out = TiledMap(t.shape, np.int32, fill=0)
+    out.scatter(t.rows, t.cols, t.ids)
     return out
 
 
-def footprint_map(t: CompositedTexels) -> np.ndarray:
+def footprint_map(t: CompositedTexels) -> TiledMap:
     """(H, W) bool: texels whose colour the lesions changed (padding added later)."""
-    out = np.zeros(t.shape, bool)
-    out[t.rows, t.cols] = np.any(t.new_px != t.base_px, axis=1)
+    out = TiledMap(t.shape, bool, fill=False)
+    out.scatter(t.rows, t.cols, np.any(t.new_px != t.base_px, axis=1))
     return out
 
 
@@ -182,12 +190,45 @@ def compute_maps(texels: CompositedTexels, names) -> dict[str, np.ndarray]:
 
 
 def data_channels(maps: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """The data EXR's channels of a result's maps: each map into its channels, float32."""
+    """The data EXR's channels of a result's maps: each map into its channels, as it is
+    (no copies: :func:`core.io.exr.write_exr` casts to float32 a band of rows at a time)."""
     out: dict[str, np.ndarray] = {}
     for name, arr in maps.items():
         for ch in OUTPUT_MAPS[name].channels:
-            out[ch] = np.asarray(arr, np.float32)
+            out[ch] = arr
     return out
+
+
+class _Encoded:
+    """A base colour read through ``encode`` on its first three channels (window by window)."""
+
+    def __init__(self, base, encode: Callable[[np.ndarray], np.ndarray]):
+        self.base, self.encode, self.shape = base, encode, np.shape(base)
+
+    def __getitem__(self, key) -> np.ndarray:
+        a = np.array(self.base[key], np.float32, copy=True)
+        a[..., :3] = self.encode(a[..., :3])
+        return a
+
+
+def reencoded_rgb(maps: dict, encode: Callable[[np.ndarray], np.ndarray]) -> dict:
+    """``maps`` with ``"rgb"``'s colour channels passed through the elementwise ``encode``
+    (the add-on stores 16-bit PNGs that Blender linearised on load sRGB-encoded again).
+
+    A :class:`~core.surface.tiles.TiledMap` stays tiled: its background is encoded a window
+    at a time as the writer reads it, so no full-size copy is made; a dense map is copied.
+    ``maps`` itself is not modified."""
+    rgb = maps["rgb"]
+    if isinstance(rgb, TiledMap):
+        out = TiledMap(rgb.shape, np.float32, background=_Encoded(
+            rgb.background if rgb.background is not None else np.full(rgb.shape, rgb.fill),
+            encode))
+        for k, t in rgb.tiles.items():
+            out.tiles[k] = _Encoded(t, encode)[...]
+    else:
+        out = np.array(rgb, np.float32, copy=True)
+        out[..., :3] = encode(out[..., :3])
+    return dict(maps, rgb=out)
 
 
 def write_maps(maps: dict[str, np.ndarray], colour_path: str | os.PathLike | None,

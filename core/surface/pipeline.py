@@ -53,6 +53,7 @@ from .settings import LesionSettings, PatchSpec, TextureResult
 from .simulate import (ClusterRun, PresetSimulator, SimulatedCluster, colour_variation_term,
                        irregularity_term, simulate_cluster)
 from .texels import MeshArrays
+from .tiles import count_nonzero
 
 __all__ = ["LesionSettings", "TextureResult", "PatchSpec", "TextureTarget", "Placement",
            "ResampledCluster", "LesionTexels", "place", "cluster", "simulate", "resample",
@@ -427,7 +428,7 @@ class TargetsJob:
             lesions = int(np.unique(merged[i].ids).size)
             report = dict(common, lesions=lesions,
                           merged_seeds=int(n - lesions) if n else 0,
-                          texels_changed=int(np.count_nonzero(maps["footprint"])))
+                          texels_changed=count_nonzero(maps["footprint"]))
             results.append(TextureResult(maps, report, self.targets[i].name))
         self._results = results
         self.progress = 1.0
