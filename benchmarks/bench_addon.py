@@ -43,6 +43,59 @@ def _current_rss_mb() -> float:
         return float("nan")
 
 
+class _Timeline:
+    """RSS sampled every 5 ms in a thread, and the phases of a click (functions of the add-on
+    wrapped while the benchmark runs): where a click's peak memory is."""
+
+    PHASES = (("material_io", "read_pixels"), ("engine", "start"), ("engine.Job", "run"),
+              ("pipeline", "write_files"), ("pipeline", "wire_plan"))
+
+    def __init__(self, pkg):
+        import threading
+
+        self.samples, self.marks, self._stop = [], [], threading.Event()
+        addon = pkg.pigment_addon
+        for mod, fn in self.PHASES:
+            owner = addon
+            for part in mod.split("."):
+                owner = getattr(owner, part)
+            self._wrap(owner, fn, f"{mod}.{fn}")
+        self._thread = threading.Thread(target=self._sample, daemon=True)
+        self._thread.start()
+
+    def _wrap(self, owner, fn, label):
+        orig = getattr(owner, fn)
+
+        def wrapped(*a, **k):
+            self.marks.append((time.perf_counter(), "start", label))
+            try:
+                return orig(*a, **k)
+            finally:
+                self.marks.append((time.perf_counter(), "end", label))
+        setattr(owner, fn, wrapped)
+
+    def _sample(self):
+        while not self._stop.is_set():
+            self.samples.append((time.perf_counter(), _current_rss_mb()))
+            time.sleep(0.005)
+
+    def phases(self, t0: float, t1: float) -> list:
+        """[(phase, seconds, RSS at start MB, peak RSS in the phase MB)] of one click."""
+        out = []
+        starts = {}
+        for t, kind, label in self.marks:
+            if not t0 <= t <= t1:
+                continue
+            if kind == "start":
+                starts[label] = t
+            elif label in starts:
+                a = starts.pop(label)
+                inside = [m for s, m in self.samples if a <= s <= t] or [float("nan")]
+                before = [m for s, m in self.samples if s <= a] or [float("nan")]
+                out.append((label, round(t - a, 3), round(before[-1], 1), round(max(inside), 1)))
+        return out
+
+
 def _split(r: dict, total: float, load: float) -> dict:
     """Where one click's time went (seconds)."""
     core_t = r["report"].get("timings", {})
@@ -125,6 +178,8 @@ def main(argv=None) -> int:
                     help="also time a growth bake of this many stages against one still")
     ap.add_argument("--big", action="store_true",
                     help="the 8K case of issue 14: --texture-size 8192 --count 300")
+    ap.add_argument("--rss-timeline", action="store_true",
+                    help="sample RSS every 5 ms and print each click's phases with their peak")
     ap.add_argument("--blend", default=None,
                     help="use this character .blend instead of building one")
     args = ap.parse_args(argv)
@@ -156,6 +211,7 @@ def main(argv=None) -> int:
     rss_before = _current_rss_mb()
     peak_before = _rss_mb()
 
+    timeline = _Timeline(pkg) if args.rss_timeline else None
     clicks = []
     for k in range(max(1, args.repeat)):
         load = os.getloadavg()[0]
@@ -167,6 +223,10 @@ def main(argv=None) -> int:
             return 1
         r = pkg.pigment_addon.pipeline.last_run(obj)
         clicks.append(_split(r, total, load))
+        if timeline is not None:
+            clicks[-1]["rss_phases_mb"] = timeline.phases(t, t + total)
+            clicks[-1]["rss_peak_in_click_mb"] = round(max(
+                [m for s, m in timeline.samples if t <= s <= t + total] or [float("nan")]), 1)
     peak = _rss_mb()
     bake = _bake(pkg, obj, args) if args.stages else None
     figures = {

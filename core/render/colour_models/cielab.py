@@ -37,8 +37,9 @@ Decisions (documented in docs/renderer.md):
   many lesions, or the physical plateau :func:`physical_M_max`). Below M_d:
   ``(M_d − M)/M_d``. M_n is clipped to [0, 1].
 
-Conversions sRGB ↔ XYZ ↔ CIELAB use colour-science with the sRGB colourspace
-and CIE 1931 2° D65 (IEC 61966-2-1 transfer function for encoded values).
+Conversions sRGB ↔ XYZ ↔ CIELAB are colour-science's with the sRGB colourspace
+and CIE 1931 2° D65 (IEC 61966-2-1 transfer function for encoded values), replayed on
+precomputed constants so that a click does not import colour-science (same bits).
 
 References
 ----------
@@ -109,8 +110,92 @@ def srgb_colourspace():
     return _SRGB
 
 
+# colour-science's sRGB ↔ XYZ ↔ CIELAB on precomputed constants --------------------------
+# The click's colour mapping needs four conversions of colour-science 0.4.6; importing the
+# package costs 1–2 s and ~90 MB (it imports scipy and, where installed, matplotlib). The
+# functions below are its code paths for the calls rgb_to_lab / lab_to_rgb make (domain-range
+# scale "reference", no chromatic adaptation), the same NumPy operations in the same order on
+# the same float64 arrays, with its constants taken once: the sRGB matrices derived from the
+# primaries and D65 (srgb_colourspace) and the D65 white of XYZ_to_Lab. Bit for bit equal to
+# colour-science (tests/core/render/colour_models/test_cielab.py compares them).
+
+#: srgb_colourspace().matrix_RGB_to_XYZ / matrix_XYZ_to_RGB (derived; exact float64 values)
+_RGB_TO_XYZ = np.array([[0.41239079926595934, 0.35758433938387796, 0.1804807884018343],
+                        [0.2126390058715103, 0.7151686787677559, 0.07219231536073371],
+                        [0.019330818715591825, 0.11919477979462595, 0.9505321522496606]])
+_XYZ_TO_RGB = np.array([[3.2409699419045226, -1.537383177570094, -0.49861076029300344],
+                        [-0.9692436362808798, 1.8759675015077206, 0.04155505740717563],
+                        [0.05563007969699364, -0.20397695888897655, 1.0569715142428786]])
+#: xyY_to_XYZ(xy_to_xyY(D65)): the white of CIELAB
+_D65_XYZ = (0.9504559270516716, 1.0, 1.0890577507598784)
+#: eotf_inverse_sRGB(0.0031308), the knee of eotf_sRGB
+_SRGB_KNEE = float(np.float64(0.0031308) * 12.92)
+
+
+def _spow(a, p) -> np.ndarray:
+    """colour.algebra.spow: sign-preserving power."""
+    a = np.asarray(a, np.float64)
+    p = np.asarray(p, np.float64)
+    return np.sign(a) * np.abs(a) ** p
+
+
+def _eotf_srgb(V: np.ndarray) -> np.ndarray:
+    """colour.models.eotf_sRGB (IEC 61966-2-1 decoding)."""
+    V = np.array(V, np.float64, copy=True)
+    return np.where(_SRGB_KNEE >= V, V / 12.92, _spow((V + 0.055) / 1.055, 2.4))
+
+
+def _eotf_inverse_srgb(L: np.ndarray) -> np.ndarray:
+    """colour.models.eotf_inverse_sRGB (IEC 61966-2-1 encoding)."""
+    L = np.array(L, np.float64, copy=True)
+    return np.where(L <= 0.0031308, L * 12.92, 1.055 * _spow(L, 1 / 2.4) - 0.055)
+
+
+def _tsplit(a: np.ndarray) -> np.ndarray:
+    """colour.utilities.tsplit (views, no arithmetic)."""
+    a = np.asarray(a, np.float64)
+    if a.ndim <= 2:
+        return np.transpose(a)
+    return np.transpose(a, np.concatenate([[a.ndim - 1], np.arange(0, a.ndim - 1)]))
+
+
+def _tstack(parts) -> np.ndarray:
+    """colour.utilities.tstack."""
+    a = np.asarray(parts, np.float64)
+    if a.ndim <= 2:
+        return np.transpose(a)
+    return np.concatenate([x[..., None] for x in a], axis=-1)
+
+
+def _vecmul(m: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """colour.algebra.vecmul."""
+    return np.matmul(np.asarray(m, np.float64), np.asarray(v, np.float64)[..., None]).squeeze(-1)
+
+
+def _f_cie1976(Y: np.ndarray, Y_n) -> np.ndarray:
+    """colour.colorimetry.intermediate_lightness_function_CIE1976."""
+    Y_Y_n = np.asarray(Y, np.float64) / np.asarray(Y_n, np.float64)
+    return np.where(Y_Y_n > (24 / 116) ** 3, _spow(Y_Y_n, 1 / 3), (841 / 108) * Y_Y_n + 16 / 116)
+
+
+def _f_inverse_cie1976(f_Y_Y_n: np.ndarray, Y_n) -> np.ndarray:
+    """colour.colorimetry.intermediate_luminance_function_CIE1976."""
+    f_Y_Y_n = np.asarray(f_Y_Y_n, np.float64)
+    Y_n = np.asarray(Y_n, np.float64)
+    return np.where(f_Y_Y_n > 24 / 116, Y_n * f_Y_Y_n**3,
+                    Y_n * (f_Y_Y_n - 16 / 116) * (108 / 841))
+
+
+def _white() -> tuple:
+    return tuple(np.float64(v) for v in _D65_XYZ)
+
+
 def rgb_to_lab(rgb: np.ndarray, encoding: Encoding = "srgb") -> np.ndarray:
-    """RGB (sRGB primaries) → CIELAB under D65 via XYZ (colour-science).
+    """RGB (sRGB primaries) → CIELAB under D65 via XYZ.
+
+    colour-science's ``XYZ_to_Lab(RGB_to_XYZ(rgb, srgb_colourspace(), illuminant=D65,
+    chromatic_adaptation_transform=None, apply_cctf_decoding=encoding == "srgb"), D65)``,
+    bit for bit, without importing colour-science (the private functions above).
 
     Parameters
     ----------
@@ -125,27 +210,37 @@ def rgb_to_lab(rgb: np.ndarray, encoding: Encoding = "srgb") -> np.ndarray:
     ndarray (..., 3) float64
         L* in [0, 100] for in-gamut input, a*, b*.
     """
-    import colour
-
     check_encoding(encoding)
-    xyz = colour.RGB_to_XYZ(np.asarray(rgb, dtype=np.float64), srgb_colourspace(),
-                            illuminant=D65, chromatic_adaptation_transform=None,
-                            apply_cctf_decoding=(encoding == "srgb"))
-    return colour.XYZ_to_Lab(xyz, D65)
+    RGB = np.array(rgb, np.float64, copy=True)
+    if encoding == "srgb":
+        RGB = _eotf_srgb(RGB)
+    XYZ = _vecmul(_RGB_TO_XYZ, RGB)
+    X, Y, Z = _tsplit(np.array(XYZ, np.float64, copy=True))
+    X_n, Y_n, Z_n = _white()
+    f_X, f_Y, f_Z = _f_cie1976(X, X_n), _f_cie1976(Y, Y_n), _f_cie1976(Z, Z_n)
+    return _tstack([116 * f_Y - 16, 500 * (f_X - f_Y), 200 * (f_Y - f_Z)])
 
 
 def lab_to_rgb(lab: np.ndarray, encoding: Encoding = "srgb") -> np.ndarray:
     """CIELAB (D65) → RGB in the given encoding; inverse of :func:`rgb_to_lab`.
 
-    No gamut clipping is done here (see :func:`composite_lab` callers).
+    colour-science's ``XYZ_to_RGB(Lab_to_XYZ(lab, D65), srgb_colourspace(), illuminant=D65,
+    chromatic_adaptation_transform=None, apply_cctf_encoding=encoding == "srgb")``, bit for
+    bit, without importing it. No gamut clipping is done here (see :func:`composite_lab`
+    callers).
     """
-    import colour
-
     check_encoding(encoding)
-    xyz = colour.Lab_to_XYZ(np.asarray(lab, dtype=np.float64), D65)
-    return colour.XYZ_to_RGB(xyz, srgb_colourspace(), illuminant=D65,
-                             chromatic_adaptation_transform=None,
-                             apply_cctf_encoding=(encoding == "srgb"))
+    L, a, b = _tsplit(np.array(lab, np.float64, copy=True))
+    X_n, Y_n, Z_n = _white()
+    f_Y = (L + 16) / 116
+    f_X = a / 500 + f_Y
+    f_Z = f_Y - b / 200
+    XYZ = _tstack([_f_inverse_cie1976(f_X, X_n), _f_inverse_cie1976(f_Y, Y_n),
+                   _f_inverse_cie1976(f_Z, Z_n)])
+    RGB = _vecmul(_XYZ_TO_RGB, np.array(XYZ, np.float64, copy=True))
+    if encoding == "srgb":
+        RGB = _eotf_inverse_srgb(RGB)
+    return RGB
 
 
 def ita_degrees(lab: np.ndarray) -> np.ndarray:

@@ -186,3 +186,45 @@ def test_bad_arguments():
         apply_density(np.zeros((2, 2, 3), np.uint8), np.full((2, 2), 90.0), C, "srgb")
     with pytest.raises(ValueError, match="scaling"):
         apply_density(np.zeros((2, 2, 3)), np.full((2, 2), 90.0), C, "srgb", scaling="x")
+
+
+@pytest.mark.parametrize("encoding", ["srgb", "linear"])
+@pytest.mark.parametrize("shape", [(1, 1, 3), (7, 3), (20000, 1, 3)])
+def test_conversions_equal_colour_science_bit_for_bit_without_importing_it(encoding, shape):
+    """rgb_to_lab / lab_to_rgb replay colour-science's code on precomputed constants (the
+    click does not import colour-science); every bit must match the library's result."""
+    import colour
+
+    from core.render.colour_models.cielab import D65, srgb_colourspace
+
+    rng = np.random.default_rng(7)
+    rgb = rng.random(shape)
+    flat = rgb.reshape(-1, 3)
+    edges = np.array([[0, 0, 0], [1, 1, 1], [0.04045, 0.0031308, 0.5], [1e-9, 0.999, 0.04044],
+                      [0.0031307, 0.0031309, 0.04046], [0.2, 0.7, 1.0]])
+    flat[:len(edges)] = edges[:len(flat)]
+    if encoding == "linear":
+        rgb = rgb * 1.5                                           # scene-linear may exceed 1
+    ref_lab = colour.XYZ_to_Lab(colour.RGB_to_XYZ(
+        rgb, srgb_colourspace(), illuminant=D65, chromatic_adaptation_transform=None,
+        apply_cctf_decoding=(encoding == "srgb")), D65)
+    lab = rgb_to_lab(rgb, encoding)
+    assert lab.dtype == ref_lab.dtype and lab.shape == ref_lab.shape
+    np.testing.assert_array_equal(lab, ref_lab)
+    lab = lab + rng.normal(0, 8, lab.shape)                       # lesion colours, some out of gamut
+    ref_rgb = colour.XYZ_to_RGB(colour.Lab_to_XYZ(lab, D65), srgb_colourspace(), illuminant=D65,
+                                chromatic_adaptation_transform=None,
+                                apply_cctf_encoding=(encoding == "srgb"))
+    np.testing.assert_array_equal(lab_to_rgb(lab, encoding), ref_rgb)
+
+
+def test_the_constants_are_colour_sciences():
+    import colour
+
+    from core.render.colour_models import cielab
+
+    cs = cielab.srgb_colourspace()
+    np.testing.assert_array_equal(cielab._RGB_TO_XYZ, cs.matrix_RGB_to_XYZ)
+    np.testing.assert_array_equal(cielab._XYZ_TO_RGB, cs.matrix_XYZ_to_RGB)
+    np.testing.assert_array_equal(cielab._D65_XYZ, colour.xyY_to_XYZ(colour.xy_to_xyY(cielab.D65)))
+    assert cielab._SRGB_KNEE == colour.models.eotf_inverse_sRGB(0.0031308)
