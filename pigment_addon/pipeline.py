@@ -364,8 +364,22 @@ def apply_plans(plans: list[Plan]) -> list[dict]:
     from . import character
     for plan in plans:
         (character.write if isinstance(plan, character.CharacterPlan) else write_files)(plan)
-    return [character.wire(plan) if isinstance(plan, character.CharacterPlan) else
+    runs = [character.wire(plan) if isinstance(plan, character.CharacterPlan) else
             wire_plan(plan) for plan in plans]
+    for plan in plans:
+        release(plan)
+    return runs
+
+
+def release(plan) -> None:
+    """Drop a written and wired plan's pixels and result maps (a 4096² base colour is a
+    256 MB float32 buffer, which the result maps hold by reference): a modal operator keeps
+    its plans after it finished, and the next click must not hold two buffers at once."""
+    for p in (plan, *getattr(plan, "parts", ())):
+        if hasattr(p, "rgb"):
+            p.rgb = None
+    if hasattr(plan, "job"):
+        plan.job = None
 
 
 def apply_plan(plan: Plan) -> dict:

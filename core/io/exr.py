@@ -63,9 +63,9 @@ def write_exr(path: str | os.PathLike, channels: Mapping[str, np.ndarray], *,
         if 0 in next(iter(shapes)):
             raise ExrError(f"EXR channels must not be empty, got shape {next(iter(shapes))}")
         try:
-            data = _tiled_zip_bytes(channels, half)
+            pieces = _tiled_zip_pieces(channels, half)
             with open(os.fspath(path), "wb") as f:
-                f.write(data)
+                f.writelines(pieces)
         except OSError as exc:
             raise ExrError(f"cannot write EXR {os.fspath(path)!r}: {exc}") from exc
         return
@@ -122,8 +122,9 @@ def _zip_block(raw: np.ndarray) -> bytes:
     return out if len(out) < n else raw.tobytes()
 
 
-def _tiled_zip_bytes(channels: Mapping[str, np.ndarray], half: bool) -> bytes:
-    """The whole file. Per tile: each line's channels in name order (OpenEXR sorts them).
+def _tiled_zip_pieces(channels: Mapping[str, np.ndarray], half: bool) -> list[bytes]:
+    """The whole file, as pieces written one after the other (no copy of the tiles). Per
+    tile: each line's channels in name order (OpenEXR sorts them).
 
     Constant tiles are found by comparing bit patterns (so -0.0, 0.0 and NaNs stay as
     given) and share one compressed payload per distinct value set.
@@ -182,7 +183,7 @@ def _tiled_zip_bytes(channels: Mapping[str, np.ndarray], half: bool) -> bytes:
     for i, ch in enumerate(chunks):
         offsets[i] = pos
         pos += len(ch)
-    return head + offsets.tobytes() + b"".join(chunks)
+    return [head, offsets.tobytes(), *chunks]
 
 
 def read_exr(path: str | os.PathLike) -> dict[str, np.ndarray]:

@@ -316,9 +316,28 @@ def _chunk(kind: bytes, data: bytes) -> bytes:
 PNG_BAND_ROWS = 16
 #: the memo keeps at most this many bytes of compressed segments (least recently used go)
 PNG_MEMO_BYTES = 160 * 2**20
-_segments: OrderedDict[tuple, tuple[bytes, int]] = OrderedDict()
+#: and only the segments used by the last this many passes (a texture written, or a base
+#: colour remembered): the base's bands and the last result's stay, older results' go
+PNG_MEMO_PASSES = 2
+_segments: OrderedDict[tuple, list] = OrderedDict()     # key → [segment, adler, last pass]
 _segments_bytes = 0
 _segments_lock = threading.Lock()
+_pass = 0
+
+
+def _begin_pass() -> None:
+    global _pass
+    with _segments_lock:
+        _pass += 1
+
+
+def _end_pass() -> None:
+    """Drop the segments no pass of the last :data:`PNG_MEMO_PASSES` used."""
+    global _segments_bytes
+    with _segments_lock:
+        old = [k for k, v in _segments.items() if v[2] <= _pass - PNG_MEMO_PASSES]
+        for k in old:
+            _segments_bytes -= len(_segments.pop(k)[0])
 
 
 def _adler32_combine(a1: int, a2: int, len2: int) -> int:
@@ -348,12 +367,13 @@ def _band_segment(filtered: np.ndarray, level: int) -> tuple[bytes, int]:
         hit = _segments.get(key)
         if hit is not None:
             _segments.move_to_end(key)
-            return hit
+            hit[2] = _pass
+            return hit[0], hit[1]
     c = zlib.compressobj(level, zlib.DEFLATED, -15)
     seg = (c.compress(data) + c.flush(zlib.Z_FULL_FLUSH), zlib.adler32(data))
     with _segments_lock:
         if key not in _segments:
-            _segments[key] = seg
+            _segments[key] = [seg[0], seg[1], _pass]
             _segments_bytes += len(seg[0])
         while _segments_bytes > PNG_MEMO_BYTES and _segments:
             _segments_bytes -= len(_segments.popitem(last=False)[1][0])
@@ -375,8 +395,10 @@ def _png_band(rows, y0: int, h: int, level: int) -> tuple[bytes, int, int]:
     return seg, adler, body.size
 
 
-def _png_bytes(h: int, w: int, n: int, depth: int, rows, level: int) -> bytes:
-    """A whole PNG whose scanlines ``rows(y0, y1)`` gives as (y1 - y0, W·n·depth/8) uint8.
+def _png_pieces(h: int, w: int, n: int, depth: int, rows, level: int) -> list[bytes]:
+    """A whole PNG, as the pieces that make its bytes when joined (written one after the
+    other, so no copy of the compressed stream is made), whose scanlines ``rows(y0, y1)``
+    gives as (y1 - y0, W·n·depth/8) uint8.
 
     Every scanline uses the Up filter (good on smooth skin at a fast zlib level). Bands of
     :data:`PNG_BAND_ROWS` rows are filtered and compressed in parallel threads (NumPy and
@@ -389,18 +411,36 @@ def _png_bytes(h: int, w: int, n: int, depth: int, rows, level: int) -> bytes:
 
     starts = range(0, h, PNG_BAND_ROWS)
     workers = min(len(starts), os.cpu_count() or 1, 4)
-    if workers > 1:
-        with ThreadPoolExecutor(workers) as pool:
-            parts = list(pool.map(band, starts))
-    else:
-        parts = [band(y) for y in starts]
+    _begin_pass()
+    try:
+        if workers > 1:
+            with ThreadPoolExecutor(workers) as pool:
+                parts = list(pool.map(band, starts))
+        else:
+            parts = [band(y) for y in starts]
+    finally:
+        _end_pass()
     adler = 1
     for _, a, size in parts:
         adler = _adler32_combine(adler, a, size)
-    stream = b"".join([b"\x78\x01", *(p[0] for p in parts), b"\x03\x00",
-                       struct.pack(">I", adler)])
-    return (_PNG_SIG + _chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, depth, ctype, 0, 0, 0))
-            + _chunk(b"IDAT", stream) + _chunk(b"IEND", b""))
+    stream = [b"\x78\x01", *(p[0] for p in parts), b"\x03\x00" + struct.pack(">I", adler)]
+    length = sum(len(p) for p in stream)
+    crc = zlib.crc32(b"IDAT")
+    for p in stream:
+        crc = zlib.crc32(p, crc)
+    head = (_PNG_SIG + _chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, depth, ctype, 0, 0, 0))
+            + struct.pack(">I", length) + b"IDAT")
+    return [head, *stream, struct.pack(">I", crc) + _chunk(b"IEND", b"")]
+
+
+def _png_bytes(h: int, w: int, n: int, depth: int, rows, level: int) -> bytes:
+    """The PNG of :func:`_png_pieces` as one bytes object."""
+    return b"".join(_png_pieces(h, w, n, depth, rows, level))
+
+
+def _write_pieces(path, pieces: list[bytes]) -> None:
+    with open(os.fspath(path), "wb") as f:
+        f.writelines(pieces)
 
 
 def write_png(path: str | os.PathLike, pixels: np.ndarray, level: int = 1) -> None:
@@ -428,9 +468,7 @@ def write_png(path: str | os.PathLike, pixels: np.ndarray, level: int = 1) -> No
         r = row[y0:y1]
         return r if depth == 8 else r.astype(">u2").view(np.uint8)
 
-    data = _png_bytes(h, w, n, depth, rows, level)
-    with open(os.fspath(path), "wb") as f:
-        f.write(data)
+    _write_pieces(path, _png_pieces(h, w, n, depth, rows, level))
 
 
 def quantise_inplace(img: np.ndarray, bits: int, channels: int) -> np.ndarray:
@@ -471,10 +509,14 @@ def remember_texture_rows(rgb: np.ndarray, fmt: str, alpha: bool = False,
     bits = 16 if fmt == "PNG16" else 8
     h = rgb.shape[0]
     rows = _texture_rows(rgb, bits, n)
-    for y0 in range(0, h, PNG_BAND_ROWS):
-        if stop is not None and stop.is_set():
-            return
-        _png_band(rows, y0, h, 1)
+    _begin_pass()
+    try:
+        for y0 in range(0, h, PNG_BAND_ROWS):
+            if stop is not None and stop.is_set():
+                return
+            _png_band(rows, y0, h, 1)
+    finally:
+        _end_pass()
 
 
 def write_texture(path: str | os.PathLike, rgb: np.ndarray, fmt: str, alpha: bool = False) -> None:
@@ -493,9 +535,7 @@ def write_texture(path: str | os.PathLike, rgb: np.ndarray, fmt: str, alpha: boo
         return
     bits = 16 if fmt == "PNG16" else 8
     try:
-        data = _png_bytes(*rgb.shape[:2], n, bits, _texture_rows(rgb, bits, n), 1)
-        with open(os.fspath(path), "wb") as f:
-            f.write(data)
+        _write_pieces(path, _png_pieces(*rgb.shape[:2], n, bits, _texture_rows(rgb, bits, n), 1))
     except OSError as exc:
         raise ImageIOError(f"cannot write {os.fspath(path)!r}: {exc}") from exc
 

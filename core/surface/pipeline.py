@@ -323,6 +323,8 @@ class TargetsJob:
         for frac in self._gen:
             self.progress = frac
             if time.perf_counter() >= end:
+                if self._results is not None:   # done at its last yield: free its frame now
+                    self._gen.close()           # (the frame and self form a cycle)
                 return self._results is not None
         return True
 
