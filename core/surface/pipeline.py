@@ -54,6 +54,7 @@ from .settings import LesionSettings, PatchSpec, TextureResult
 from .simulate import (ClusterRun, PresetSimulator, SimulatedCluster, check_stages,
                        colour_variation_term, irregularity_term, simulate_cluster)
 from .texels import MeshArrays
+from .tiles import count_nonzero
 
 __all__ = ["LesionSettings", "TextureResult", "PatchSpec", "TextureTarget", "Placement",
            "ResampledCluster", "LesionTexels", "place", "cluster", "simulate", "resample", "resample_stages",
@@ -355,6 +356,8 @@ class TargetsJob:
         for frac in self._gen:
             self.progress = frac
             if time.perf_counter() >= end:
+                if self._results is not None:   # done at its last yield: free its frame now
+                    self._gen.close()           # (the frame and self form a cycle)
                 return self._results is not None
         return True
 
@@ -503,7 +506,7 @@ class TargetsJob:
             lesions = int(np.unique(merged[i].ids).size)
             report = dict(common, lesions=lesions,
                           merged_seeds=int(n - lesions) if n else 0,
-                          texels_changed=int(np.count_nonzero(maps["footprint"])))
+                          texels_changed=count_nonzero(maps["footprint"]))
             results.append(TextureResult(maps, report, self.targets[i].name))
         return results, M_max
 
