@@ -133,6 +133,35 @@ def cmd_appearance(args) -> None:
               f"{np.median(diam):.1f}, {max(diam):.1f} |")
 
 
+def lesion_places(blend: str, windows: list[tuple[int, int, int, int, int, int]],
+                  size: tuple[int, int]) -> list[tuple[str, float]]:
+    """(body region, median mm per texel) at each lesion's centre texel (row, col of the
+    window's last two entries), from the skin mesh of ``blend`` (loaded with bpy; region by
+    core.surface.placement.body_region_of_points, texel size by core.surface.texels)."""
+    import bpy
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "pigment_addon"))
+    from batch import load_package
+    pkg = load_package(installed=False)
+    bpy.ops.wm.open_mainfile(filepath=os.path.abspath(blend))
+    obj = next(o for o in bpy.data.objects if o.type == "MESH" and o.name == "Character")
+    mesh = pkg.pigment_addon.mesh_io.read_mesh(obj, bpy.context.scene).mesh
+    from core.surface.placement import body_region_of_points
+    from core.surface.resample import SurfaceGeometry
+    from core.surface.texels import MeshArrays
+    mesh = MeshArrays(np.asarray(mesh.positions_mm), np.asarray(mesh.triangles),
+                      np.asarray(mesh.tri_uvs))
+    geo = SurfaceGeometry.build(mesh, size)
+    out = []
+    for r0, r1, c0, c1, rc, cc in windows:
+        s = geo.rasterize(geo.triangles_in_window((r0, r1, c0, c1)), window=(r0, r1, c0, c1))
+        if s.rows.size == 0:
+            out.append(("?", float("nan")))
+            continue
+        k = int(np.argmin((s.rows - rc) ** 2 + (s.cols - cc) ** 2))
+        out.append((body_region_of_points(mesh, s.points_mm[k])[0], float(np.median(s.mm_per_texel))))
+    return out
+
+
 def cmd_texture(args) -> None:
     import colour as cs
     from scipy import ndimage as ndi
@@ -147,6 +176,7 @@ def cmd_texture(args) -> None:
     objs = ndi.find_objects(ids)
     vals = {k: [] for k in REAL}
     centre, ramp, sig_in, sig_ring, rows = [], [], [], [], []
+    per = []        # (id, window + centre, ramp, ratio or nan) per measured lesion
     for i, sl in enumerate(objs, start=1):
         if sl is None:
             continue
@@ -167,8 +197,11 @@ def cmd_texture(args) -> None:
             for k in REAL:
                 vals[k].append(getattr(idx, k))
             ramp.append(ap.edge_ramp(dL, mask))
+            cy, cx = (int(v) for v in np.argwhere(mask).mean(axis=0))
+            per.append([i, (r0, r1, c0, c1, r0 + cy, c0 + cx), ramp[-1], np.nan])
             sig_in.append(ap.interior_sigma(lab_o[..., 0], mask))
             sig_ring.append(ap.ring_sigma(lab_b[..., 0], mask, valid=ids[r0:r1, c0:c1] == 0))
+            per[-1][3] = sig_in[-1] / max(sig_ring[-1], 1e-6)
         except ValueError:
             pass
         centre.append(ap.centre_delta(dL, mask))
@@ -182,6 +215,17 @@ def cmd_texture(args) -> None:
     ratio = np.asarray(sig_in) / np.maximum(np.asarray(sig_ring), 1e-6)
     print(f"interior L* σ {np.median(sig_in):.2f} vs skin ring {np.median(sig_ring):.2f}: "
           f"ratio median {np.median(ratio):.2f}, ≥ 2 for {np.mean(ratio >= 2):.0%} of lesions")
+    if args.blend:
+        places = lesion_places(args.blend, [p[1] for p in per], ids.shape)
+        for region in sorted({r for r, _ in places}):
+            sel = [(p, mm) for p, (r, mm) in zip(per, places) if r == region]
+            mm = np.asarray([p[2] * t for p, t in sel])
+            rat = np.asarray([p[3] for p, _ in sel])
+            rat = rat[np.isfinite(rat)]
+            print(f"{region}: {len(sel)} lesions, mm per texel median "
+                  f"{np.median([t for _, t in sel]):.3f}; edge ramp 10–90 % median "
+                  f"{np.median(mm):.2f} mm (max {mm.max():.2f}); interior σ ratio median "
+                  f"{np.median(rat) if rat.size else float('nan'):.2f}")
 
 
 def main() -> None:
@@ -196,8 +240,12 @@ def main() -> None:
     p = sub.add_parser("texture")
     p.add_argument("out_dir")
     p.add_argument("base")
-    p.add_argument("--mm-per-texel", type=float, default=0.4,
-                   help="texel size on the face (0.4: measured on the sample character's 4K texture)")
+    p.add_argument("--mm-per-texel", type=float, default=0.19,
+                   help="texel size for the all-lesion figure (0.19: the face of the sample "
+                        "character's 4K texture, measured with --blend)")
+    p.add_argument("--blend", default=None,
+                   help="the character .blend: body region and texel size of each lesion "
+                        "(figures per region; needs bpy)")
     args = a.parse_args()
     {"shapes": cmd_shapes, "scales": cmd_scales, "appearance": cmd_appearance,
      "texture": cmd_texture}[args.cmd](args)

@@ -34,16 +34,25 @@ def _delta(change: np.ndarray) -> np.ndarray:
     return d
 
 
-def edge_ramp(change: np.ndarray, mask: np.ndarray | None = None) -> float:
+def edge_ramp(change: np.ndarray, mask: np.ndarray | None = None, upsample: int = 4) -> float:
     """10–90 % width of the border in pixels: plateau / median slope at the half-way contour.
 
     ``change`` is the lesion's lightness change |ΔL*| (or any colour distance) per pixel. The
     plateau p is the median change over the lesion's inner half (``mask`` eroded to half its
     equivalent radius; ``mask`` defaults to change > 0.5·p₀ with p₀ the 95th percentile of the
     change), so a variegated interior does not count as border; the slope is |∇ change| on
-    the border pixels of the region where the change exceeds 0.5·p. For a blurred step (an
-    error-function edge, what diffusion and resampling make) p / slope is exactly its 10–90 %
-    width (2.56 σ); a linear ramp of width w reads w (its 10–90 % distance is 0.8 w).
+    the border of the region where the change exceeds 0.5·p. For a blurred step (an
+    error-function edge, what diffusion and resampling make) p / slope is its 10–90 % width
+    (2.56 σ; p / peak slope is 2.51 σ); a linear ramp of width w reads w (its 10–90 % distance
+    is 0.8 w).
+
+    The slope is taken on the image reconstructed bilinearly at ``upsample``× (gradient over
+    1/``upsample`` pixel), not by central differences on the pixels: central differences
+    spread any edge over 2 pixels, so they read ≥ 2 pixels for every edge sharper than that
+    and 0.5 pixel too wide at σ = 1 pixel (3.07 for 2.56). On the bilinear reconstruction a
+    step between two pixels is a 1-pixel linear ramp and reads 1 pixel (the floor: a pixel
+    image cannot show a sharper edge); σ = 0.5, 1, 2 pixels read within 10 % of 2.56 σ
+    (tests/core/validation/test_appearance.py).
 
     Raises ``ValueError`` for an empty change or a lesion without interior.
     """
@@ -60,10 +69,16 @@ def edge_ramp(change: np.ndarray, mask: np.ndarray | None = None) -> float:
         raise ValueError("mask: the lesion has no interior to take its plateau from")
     p = float(np.median(d[core]))
     near = ndi.binary_dilation(mask, iterations=max(3, int(r_eq)))   # this lesion only
-    mid = largest_region((d > 0.5 * p) & near)
+    u = max(1, int(upsample))
+    # bilinear reconstruction at u×: sample (i + 0.5)/u − 0.5 in pixel coordinates
+    ax = [(np.arange(n * u) + 0.5) / u - 0.5 for n in d.shape]
+    yy, xx = np.meshgrid(*ax, indexing="ij")
+    du = ndi.map_coordinates(d, [yy, xx], order=1, mode="nearest")
+    near_u = np.repeat(np.repeat(near, u, axis=0), u, axis=1)
+    mid = largest_region((du > 0.5 * p) & near_u)
     edge = mid & ~ndi.binary_erosion(mid)
-    gy, gx = np.gradient(d)
-    slope = float(np.median(np.hypot(gy, gx)[edge]))
+    gy, gx = np.gradient(du)
+    slope = float(np.median(np.hypot(gy, gx)[edge])) * u
     if slope <= 0:
         raise ValueError("change: flat at the border; no edge to measure")
     return p / slope

@@ -13,13 +13,33 @@ def ramp_disk(n=120, radius=30.0, width=6.0, depth=-10.0):
     return depth * frac
 
 
-@pytest.mark.parametrize("sigma", [2.0, 3.0, 5.0])   # below ~1.5 px it reads up to 20 % wide
+@pytest.mark.parametrize("sigma", [1.0, 2.0, 3.0, 5.0])   # below 1 px it reads up to 30 % wide
 def test_edge_ramp_is_the_10_90_width_of_a_blurred_edge(sigma):
     # a step blurred with a Gaussian of σ: 10–90 % width 2.563 σ
     from scipy import ndimage as ndi
     d = ndi.gaussian_filter(ramp_disk(width=0.01), sigma)
     assert ap.edge_ramp(d) == pytest.approx(2.563 * sigma, rel=0.12)
     assert ap.edge_ramp(ramp_disk(width=8.0)) == pytest.approx(8.0, rel=0.12)   # linear: w
+
+
+def erf_disk(sigma, n=120, radius=30.3, cy=-0.21, cx=0.37, depth=-10.0):
+    """A disk off the pixel grid with an error-function border of σ (σ = 0: area-sampled step)."""
+    from scipy.special import erf
+    if sigma == 0:
+        s = 8
+        yy, xx = (np.mgrid[:n * s, :n * s] + 0.5) / s - n / 2
+        return depth * (np.hypot(yy - cy, xx - cx) <= radius).reshape(n, s, n, s).mean((1, 3))
+    y, x = np.mgrid[:n, :n] - n / 2 + 0.5
+    return depth * 0.5 * (1 + erf((radius - np.hypot(y - cy, x - cx)) / (sigma * np.sqrt(2))))
+
+
+def test_edge_ramp_measures_edges_sharper_than_two_pixels():
+    # central differences read every edge sharper than 2 px as 2 px (and σ = 1 px as 3.07);
+    # the bilinear reconstruction reads an anti-aliased step as ~1.4 px and σ = 1 px as 2.56 σ
+    assert ap.edge_ramp(erf_disk(0.0)) < 1.5
+    assert ap.edge_ramp(erf_disk(0.5)) < 1.8
+    assert ap.edge_ramp(erf_disk(1.0)) == pytest.approx(2.563, rel=0.1)
+    assert ap.edge_ramp(erf_disk(0.5)) < ap.edge_ramp(erf_disk(0.8)) < ap.edge_ramp(erf_disk(1.0))
 
 
 def test_edge_ramp_ignores_a_variegated_interior():
