@@ -194,9 +194,13 @@ def resample_stages(geos: Sequence[SurfaceGeometry], cl: Cluster, grids: Sequenc
 
 class LesionTexels:
     """The clusters' resampled texels gathered per target, with one lesion id per visible
-    region of a grid (the same in every target; from the seeds it holds, :meth:`_ids_for`)."""
+    region of a grid (the same in every target; from the seeds it holds, :meth:`_ids_for`).
 
-    def __init__(self, n_targets: int, with_exclusion: bool, n_seeds: int = 0):
+    ``stage_fraction``: the growth stage these texels show (k/N of a bake, 1 for a still);
+    a record's ``target_diameter_mm`` is the seeds' diameters at that stage."""
+
+    def __init__(self, n_targets: int, with_exclusion: bool, n_seeds: int = 0,
+                 stage_fraction: float = 1.0):
         self.flat = [[] for _ in range(n_targets)]
         self.mval = [[] for _ in range(n_targets)]
         self.ids = [[] for _ in range(n_targets)]
@@ -204,6 +208,7 @@ class LesionTexels:
         self.sizes: dict[int, float] = {}
         self.meta: dict[int, dict] = {}
         self.n_seeds = int(n_seeds)
+        self.stage_fraction = float(stage_fraction)
         self.next_fresh = 1
 
     def add(self, rc: ResampledCluster, cl: Cluster | None = None, steps: int | None = None) -> None:
@@ -242,7 +247,8 @@ class LesionTexels:
             if cl is not None:
                 self.meta[int(out[k])] = {
                     "seeds": sorted(int(cl.members[j]) for j in held),
-                    "target_diameter_mm": [round(float(cl.spec.diameters_mm[j]), 3) for j in held],
+                    "target_diameter_mm": [round(float(cl.spec.diameters_mm[j]) * self.stage_fraction, 3)
+                                           for j in held],
                     "age_steps": None if steps is None else int(steps),
                     "elements_per_mm": round(float(cl.spec.elements_per_mm), 3),
                     "element_scale": round(float(cl.spec.element_scale), 4)}
@@ -395,8 +401,9 @@ class TargetsJob:
 
         M_d = float(sim.M_d)
         gathered = LesionTexels(len(geos), placement.exclusion is not None, len(placement))
-        early = [LesionTexels(len(geos), placement.exclusion is not None, len(placement))
-                 for _ in self.stages[:-1]]        # growth stages before the last (the still)
+        early = [LesionTexels(len(geos), placement.exclusion is not None, len(placement),
+                              stage_fraction=f)
+                 for f in self.stages[:-1]]        # growth stages before the last (the still)
         stage_steps = [[] for _ in early]
         steps_run, texel_mm = [], []
         total_work = sum(c.spec.steps * c.spec.shape[0] * c.spec.shape[1] for c in clusters) or 1

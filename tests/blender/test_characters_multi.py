@@ -120,7 +120,8 @@ def test_every_skin_material_gets_lesions_on_its_own_image_and_remove_restores_a
         obj, bpy.data.materials[m]).image.filepath)) for m in SKIN[build]}
     res = addon.pigment_addon.pipeline.run_sync(
         bpy.context.scene, [obj],
-        addon.pigment_addon.engine.RunOptions.of(count=40, placement="all", seed=1))
+        addon.pigment_addon.engine.RunOptions.of(count=40, placement="all", seed=1,
+                                                 diameter_mm=(6.0, 20.0)))
     (run,) = res
     assert run["lesions"] <= 40
     assert set(run["materials"]) == set(SKIN[build])

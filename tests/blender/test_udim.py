@@ -89,7 +89,8 @@ def test_a_tiled_image_gets_a_tile_set_wired_as_a_tiled_image(addon, tmp_path):
     images0 = sorted(i.name for i in bpy.data.images)
     (run,) = addon.pigment_addon.pipeline.run_sync(
         bpy.context.scene, [obj],
-        addon.pigment_addon.engine.RunOptions.of(count=40, placement="all", seed=1))
+        addon.pigment_addon.engine.RunOptions.of(count=40, placement="all", seed=1,
+                                                 diameter_mm=(6.0, 20.0)))
     assert sorted(t["tile"] for t in run["targets"]) == [1001, 1002, 1003, 1004]
     assert all(t["lesions"] >= 1 for t in run["targets"]), run["targets"]
     assert run["materials"] == {"Skin": run["lesions"]}
@@ -113,7 +114,11 @@ def test_a_tiled_image_gets_a_tile_set_wired_as_a_tiled_image(addon, tmp_path):
         np.testing.assert_allclose(np.median(new.reshape(-1, 3), axis=0) * 255, rgb, atol=3)
         # ... and its lesions, darker than the skin
         changed = ~same
-        assert changed.sum() > 50 and (new - old)[changed].mean() < -0.02, tile
+        # (at least 10 visibly changed texels per lesion on the tile: the arm tile is a thin
+        # band that may hold one 6 mm lesion, about 25 texels of this 256² fixture)
+        n_les = {t["tile"]: t["lesions"] for t in run["targets"]}[tile]
+        assert changed.sum() >= 10 * n_les and (new - old)[changed].mean() < -0.02, \
+            (tile, int(changed.sum()), n_les)
     # Blender shows tile 1001 of the wired image: the written file's pixels
     np.testing.assert_allclose(checks.image_pixels(img)[..., :3],
                                checks.read_png(addon, str(tmp_path / f"{obj.name}_pigment_color.1001.png")).rgb,
