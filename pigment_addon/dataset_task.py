@@ -20,8 +20,11 @@ stem: ``<object>``, or ``<object>_<material>`` when an object has several skin i
 
 * ``textures/``: the add-on's outputs (``<stem>_pigment_color.png`` / ``_density.exr``; a
   UDIM tile ``<stem>_pigment_color.<tile>.png``; a growth bake
-  ``<object>_pigment_growth_color.<stage>.png``); the EXR's ``lesion_id`` is the instance map;
-* ``masks/<stem>[_stage<NNNN>]_instances[.<tile>].png`` (16-bit, the lesion ids) and
+  ``<object>_pigment_growth_color.<stage>.png``); the EXR's ``lesion_id`` marks every texel
+  a lesion changed, its faint fringe included;
+* ``masks/<stem>[_stage<NNNN>]_instances[.<tile>].png`` (16-bit, the lesion ids where the
+  colour visibly changed, ΔE00 ≥ 1.5: :func:`core.dataset.visible_lesion_id`; records, COCO
+  and the rendered id pass use the same visible ids) and
   ``masks/<stem>[_stage<NNNN>]_<class>[.<tile>].png`` (ISIC-style 8-bit 0/255, one per
   lesion class): one set per texture (material / tile) and stage;
 * ``renders/<camera>[_stage<NNNN>].png`` (Cycles) with ``..._instances.png`` (16-bit
@@ -340,7 +343,10 @@ def run_task(task: dict) -> dict:
         tile = t["udim"]
         key = t["key"] = t["stem"] + (f".{t['tile']}" if t["tile"] is not None else "")
         for k, res in enumerate(t["results"]):
-            ids = np.array(res.lesion_id, dtype=np.int64)
+            # ground truth is the lesion a viewer sees (the id channel also marks the faint
+            # fringe: ~35 % of a still's id texels, all of a young stage's)
+            ids = dataset.visible_lesion_id(res.lesion_id, t["base"][..., :3], res.rgb[..., :3],
+                                            t["encoding"])
             lesion_meta = res.report.get("lesion_meta", {})
             meta = {}
             for i in np.unique(ids[ids > 0]).tolist():
@@ -352,7 +358,8 @@ def run_task(task: dict) -> dict:
                 meta[int(i)] = m
             recs = dataset.lesion_records(t["mesh"], ids, t["base"][..., :3], res.rgb[..., :3],
                                           t["encoding"], meta=meta, kind=kind, udim_tile=tile,
-                                          tri_material=t["tri_material"])
+                                          tri_material=t["tri_material"], skip_off_surface=True)
+            ids[~np.isin(ids, [r.id for r in recs])] = 0     # (ids only in the padding)
             t["ids"].append(ids)
             t["records"].append([r.to_dict() for r in recs])
     pipeline.apply_plans(plans)

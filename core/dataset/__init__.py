@@ -7,9 +7,9 @@ and per-class masks, ISIC-style 8-bit and 16-bit PNG arrays) and ``coco`` (COCO 
 annotations with uncompressed RLE). Files are written by the callers (``core.io``).
 """
 from .coco import CATEGORIES, coco_annotations, coco_dataset, mask_to_rle, rle_to_mask
-from .masks import class_masks, instance_mask_u16, mask_file_name
+from .masks import class_masks, instance_mask_u16, mask_file_name, visible_lesion_id
 from .records import LesionRecord, lesion_records, merge_parts, udim_offset
 
 __all__ = ["CATEGORIES", "coco_annotations", "coco_dataset", "mask_to_rle", "rle_to_mask",
-           "class_masks", "instance_mask_u16", "mask_file_name", "LesionRecord",
+           "class_masks", "instance_mask_u16", "mask_file_name", "visible_lesion_id", "LesionRecord",
            "lesion_records", "merge_parts", "udim_offset"]

@@ -2,6 +2,14 @@
 
 ISIC-style binary masks are 8-bit, 0 outside and 255 inside (the ISIC challenge's
 segmentation ground truth); instance masks keep each lesion's id (16-bit PNG, 0 = skin).
+
+A run's ``lesion_id`` channel marks every texel the simulation changed, down to
+|M − M_d| of 0.1 % of M_d (its faint melanosome fringe, and young lesions of a growth bake
+that are not yet visible). Ground truth for a segmentation model is the lesion a viewer
+sees: :func:`visible_lesion_id` keeps the ids where the colour changed by at least
+:data:`core.validation.metrics.VISIBLE_DELTA_E` (CIEDE2000), the same "visible" the
+validation segments real-size lesions with (thesis §4.5.1: the lesion is what lies above a
+threshold; docs/validation.md).
 """
 from __future__ import annotations
 
@@ -9,7 +17,42 @@ from collections.abc import Mapping
 
 import numpy as np
 
-__all__ = ["instance_mask_u16", "class_masks", "mask_file_name"]
+__all__ = ["instance_mask_u16", "class_masks", "mask_file_name", "visible_lesion_id"]
+
+
+def visible_lesion_id(lesion_id: np.ndarray, base_rgb: np.ndarray, rgb: np.ndarray,
+                      encoding: str = "srgb", delta_E: float | None = None) -> np.ndarray:
+    """``lesion_id`` where the lesion visibly changed the colour, 0 elsewhere.
+
+    Parameters
+    ----------
+    lesion_id : (H, W) int, 0 = skin.
+    base_rgb, rgb : (H, W, ≥3) float in [0, 1], the texture before and after (``encoding``:
+        "srgb" or "linear").
+    delta_E : CIEDE2000 difference that counts as visible (default
+        :data:`core.validation.metrics.VISIBLE_DELTA_E`, 1.5).
+
+    Returns a new (H, W) int64 array; only the lesion texels are converted to CIELAB.
+    """
+    import colour
+
+    from ..render.colour_models.cielab import rgb_to_lab
+    from ..validation.metrics import VISIBLE_DELTA_E
+
+    ids = np.asarray(lesion_id)
+    base, after = np.asarray(base_rgb)[..., :3], np.asarray(rgb)[..., :3]
+    if ids.ndim != 2 or base.shape[:2] != ids.shape or after.shape[:2] != ids.shape:
+        raise ValueError(f"lesion_id {ids.shape}, base_rgb {base.shape} and rgb {after.shape} "
+                         "must cover the same (H, W)")
+    out = np.zeros(ids.shape, np.int64)
+    rows, cols = np.nonzero(ids > 0)
+    if rows.size:
+        lab0 = rgb_to_lab(base[rows, cols].astype(np.float64), encoding)
+        lab1 = rgb_to_lab(after[rows, cols].astype(np.float64), encoding)
+        dE = colour.delta_E(lab0, lab1, method="CIE 2000")
+        vis = dE >= (VISIBLE_DELTA_E if delta_E is None else float(delta_E))
+        out[rows[vis], cols[vis]] = ids[rows[vis], cols[vis]]
+    return out
 
 
 def instance_mask_u16(lesion_id: np.ndarray) -> np.ndarray:

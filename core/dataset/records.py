@@ -103,7 +103,8 @@ def lesion_records(mesh: MeshArrays, lesion_id: np.ndarray, base_rgb: np.ndarray
                    rgb: np.ndarray, encoding: str = "srgb",
                    meta: Mapping[int, Mapping] | None = None,
                    kind: str = "lentigo", udim_tile: int | None = None,
-                   tri_material: Sequence[str] | None = None) -> list[LesionRecord]:
+                   tri_material: Sequence[str] | None = None,
+                   skip_off_surface: bool = False) -> list[LesionRecord]:
     """Records of every lesion in ``lesion_id`` (0 = skin), ordered by id.
 
     Parameters
@@ -120,6 +121,8 @@ def lesion_records(mesh: MeshArrays, lesion_id: np.ndarray, base_rgb: np.ndarray
     tri_material : (T,) material name of each triangle of ``mesh``: the record's
         ``material`` is the one under most of the lesion's texels and ``materials`` every
         one it touches (sorted by texels); None: ``meta`` names the material, if anything.
+    skip_off_surface : give no record to an id none of whose texels lies on a triangle (only
+        in the islands' padding: not on the skin; e.g. the visible part of a faint lesion).
     """
     ids = np.asarray(lesion_id)
     if ids.ndim != 2:
@@ -143,6 +146,8 @@ def lesion_records(mesh: MeshArrays, lesion_id: np.ndarray, base_rgb: np.ndarray
         inside = ids[r0:r1, c0:c1] == lid
         samples = rasterize(mesh, (H, W), window=(r0, r1, c0, c1))
         keep = ids[samples.rows, samples.cols] == lid
+        if skip_off_surface and not keep.any():
+            continue
         mm = samples.mm_per_texel[keep].astype(np.float64)
         area = float((mm ** 2).sum())
         if area > 0:

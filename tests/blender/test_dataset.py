@@ -1,5 +1,5 @@
 """Dataset batch (issue 16): 4 variants on a 2-worker LocalCluster, COCO that loads in
-pycocotools, masks equal to the lesion_id channel, rendered masks on the rendered changes,
+pycocotools, masks equal to the lesion_id channel where the colour visibly changed, rendered masks on the rendered changes,
 a killed task retried, a second run resumed with the same bytes."""
 from __future__ import annotations
 
@@ -87,15 +87,35 @@ def test_coco_loads_and_annotations_match_the_masks(dataset):
     assert all(r["delta_lab"][0] < 0 for r in lesions if r["kind"] == "lentigo")
 
 
-def test_texture_instance_mask_is_the_density_exr_lesion_id(dataset):
+def test_texture_instance_mask_is_the_lesion_id_where_the_colour_visibly_changed(dataset):
+    """The instance mask is the density EXR's lesion_id on the texels whose colour changed by
+    ΔE00 ≥ 1.5 against the base texture, and 0 elsewhere (the id channel's faint fringe is
+    not ground truth a viewer could see)."""
+    import colour
+
     sys.path.insert(0, ROOT)
     from core.io import read_exr
 
     d, _ = dataset
+    base = _png(d / "character_skin.png")[..., :3] / 255.0
+    fringe = 0
     for k in range(4):
         v = d / "out" / "variants" / f"{k:04d}"
-        lid = read_exr(v / "textures" / "Character_pigment_density.exr")["lesion_id"]
-        assert (_png(v / "masks" / "Character_instances.png") == np.rint(lid)).all()
+        lid = np.rint(read_exr(v / "textures" / "Character_pigment_density.exr")["lesion_id"])
+        new = _png(v / "textures" / "Character_pigment_color.png")[..., :3] / 255.0
+        cs = colour.RGB_COLOURSPACES["sRGB"]
+        lab = [colour.XYZ_to_Lab(colour.RGB_to_XYZ(x, cs, apply_cctf_decoding=True)) for x in (base, new)]
+        dE = colour.delta_E(*lab, method="CIE 2000")
+        visible = dE >= 1.5
+        inst = _png(v / "masks" / "Character_instances.png")
+        assert inst.any()
+        # (the masks are made from the unquantised result: texels within 0.5 of the level
+        # may fall either way once the texture is written in 8 bits, ±0.5/255 a channel)
+        sure = np.abs(dE - 1.5) > 0.5
+        np.testing.assert_array_equal(inst[sure], np.where(visible, lid, 0)[sure])
+        assert np.isin(inst[~sure], [0]).sum() + (inst[~sure] == lid[~sure]).sum() == (~sure).sum()
+        fringe += int(((lid > 0) & ~visible).sum())
+    assert fringe > 0        # the id channel does reach past the visible lesion
 
 
 def test_rendered_masks_lie_on_the_rendered_colour_changes(dataset):
@@ -183,7 +203,9 @@ def test_growth_stages_give_masks_records_and_coco_images_per_stage(growth):
         assert im["file_name"] == f"variants/0000/textures/Character_pigment_growth_color.{k:04d}.png"
         assert im["instances"] == f"variants/0000/masks/Character_stage{k:04d}_instances.png"
         lid = np.rint(read_exr(growth / im["density"])["lesion_id"]).astype(np.int64)
-        assert (_png(growth / im["instances"]) == lid).all()
+        inst = _png(growth / im["instances"]).astype(np.int64)
+        assert ((inst == lid) | (inst == 0)).all() and inst.any()   # the visible part of lesion_id
+        lid = inst
         assert ((_png(growth / im["class_masks"]["lentigo"]) == 255) == (lid > 0)).all()
         recs = {r["lesion_id"]: r for r in lesions if r["stage"] == k}
         assert set(recs) == set(np.unique(lid[lid > 0]).tolist())
@@ -194,8 +216,12 @@ def test_growth_stages_give_masks_records_and_coco_images_per_stage(growth):
     # and the lesions grow (measured diameter, as the targets scale by k/N)
     r1, _ = by_stage[1]
     r3, lid3 = by_stage[3]
+    # (visible ids: lesions darken as they age, so a young stage shows fewer; none vanishes)
+    visible = [len(by_stage[k][0]) for k in (1, 2, 3)]
+    print("visible lesions by stage", visible)
+    assert 0 < visible[0] <= visible[1] <= visible[2]
+    assert set(r1) <= set(by_stage[2][0]) <= set(r3)
     common = sorted(set(r1) & set(r3))
-    assert len(common) >= 0.8 * len(r3)
     for i in common:
         row0, col0, row1, col1 = r1[i]["texel_bbox"]
         assert (lid3[row0:row1, col0:col1] == i).sum() >= 0.8 * r1[i]["texels"]

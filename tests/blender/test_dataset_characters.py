@@ -75,7 +75,10 @@ def _check(out, summary, expect_tile):
     for im in textures:
         lid = np.rint(read_exr(os.path.join(out, im["density"]))["lesion_id"]).astype(np.int64)
         inst = _png(os.path.join(out, im["instances"]))
-        assert inst.dtype == np.uint16 and (inst == lid).all(), im["instances"]
+        # the instance mask is the visible part of lesion_id (ΔE00 ≥ 1.5)
+        assert inst.dtype == np.uint16 and ((inst == lid) | (inst == 0)).all(), im["instances"]
+        assert inst.any() or not lid.any(), im["instances"]
+        lid = inst.astype(np.int64)
         cls = _png(os.path.join(out, im["class_masks"]["lentigo"]))
         assert ((cls == 255) == (lid > 0)).all() and set(np.unique(cls)) <= {0, 255}
         present |= {(int(i), im["texture"], im["udim_tile"]) for i in np.unique(lid[lid > 0])}
@@ -137,14 +140,10 @@ def test_daz_tiled_image_gives_one_texture_and_mask_set_per_tile(addon, tmp_path
         assert im["file_name"] == f"textures/Genesis8Female_pigment_color.{t}.png"
         assert im["instances"] == f"masks/Genesis8Female_instances.{t}.png"
     assert all(r["material"] == "Skin" for r in recs)
-    # each record's tile holds its lesion: the id is in that tile's lesion_id map
-    sys.path.insert(0, ROOT)
-    from core.io import read_exr
-
-    maps = {im["udim_tile"]: read_exr(os.path.join(out, im["density"]))["lesion_id"]
-            for im in textures}
+    # each record's tile holds its lesion: the id is in that tile's instance mask
+    maps = {im["udim_tile"]: _png(os.path.join(out, im["instances"])) for im in textures}
     for r in recs:
-        assert (np.rint(maps[r["udim_tile"]]) == r["lesion_id"]).sum() == r["texels"]
+        assert (maps[r["udim_tile"]] == r["lesion_id"]).sum() == r["texels"]
 
 
 def test_daz_face_lips_ears_share_one_texture_and_records_name_the_material_under_them(

@@ -38,3 +38,27 @@ def test_mask_file_names_say_stage_and_tile():
             == "G8_stage0012_instances.1001.png")
     with pytest.raises(ValueError, match="stem"):
         mask_file_name("a/b", "instances")
+
+
+def test_visible_lesion_id_keeps_the_ids_where_the_colour_changed_by_delta_e_1_5():
+    import colour
+
+    from core.dataset import visible_lesion_id
+
+    base = np.broadcast_to(np.array([0.80, 0.62, 0.52]), (6, 40, 3)).copy()
+    after = base.copy()
+    after[:, :, :] *= np.linspace(1.0, 0.9, 40)[None, :, None]      # darker to the right
+    ids = np.zeros((6, 40), int)
+    ids[1:5, 2:38] = 7
+    cs = colour.RGB_COLOURSPACES["sRGB"]
+    lab = [colour.XYZ_to_Lab(colour.RGB_to_XYZ(x, cs, apply_cctf_decoding=True)) for x in (base, after)]
+    dE = colour.delta_E(*lab, method="CIE 2000")
+    vis = visible_lesion_id(ids, base, after)
+    assert vis.dtype == np.int64 and set(np.unique(vis)) == {0, 7}
+    np.testing.assert_array_equal(vis, np.where(dE >= 1.5, ids, 0))
+    assert 0 < (vis == 7).sum() < (ids == 7).sum()                   # the faint left part goes
+    # a higher level keeps fewer; ids outside lesion_id never appear
+    assert (visible_lesion_id(ids, base, after, delta_E=3.0) == 7).sum() < (vis == 7).sum()
+    assert not vis[ids == 0].any()
+    with pytest.raises(ValueError, match="same"):
+        visible_lesion_id(ids[:5], base, after)

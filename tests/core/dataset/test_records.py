@@ -89,3 +89,14 @@ def test_merge_parts_joins_a_lesion_across_textures_and_keeps_single_ones():
     assert j["centre_mm"] == [1.0, 0.0, 0.0]                 # area-weighted
     assert j["delta_lab"] == [-9.0, 2.0, 5.0]                # texel-weighted
     assert [p["udim_tile"] for p in j["parts"]] == [1001, 1002]
+
+
+def test_an_id_only_in_the_padding_gets_no_record_when_asked():
+    mesh = grid_plane(two_islands=False)          # UVs 0.05–0.95: texels 0–11 are padding
+    ids = np.zeros((256, 256), np.int32)
+    ids[100:110, 100:110] = 1                     # on the plane
+    ids[2:6, 2:6] = 2                             # outside every triangle
+    base = np.full((256, 256, 3), 0.7, np.float32)
+    after = base.copy(); after[ids > 0] = 0.5
+    assert [r.id for r in lesion_records(mesh, ids, base, after)] == [1, 2]
+    assert [r.id for r in lesion_records(mesh, ids, base, after, skip_off_surface=True)] == [1]
