@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.io.codes import float_buffer_to_codes
 from .mesh_io import PigmentInputError
 
 __all__ = ["BaseColour", "find_base_colour", "read_pixels", "read_tile_pixels", "tile_file",
@@ -131,14 +132,16 @@ def image_file(image) -> str | None:
 
 
 def read_pixels(image):
-    """Pixels of a base-colour image as float32 (H, W, 3 or 4) with row 0 = top.
+    """Pixels of a base-colour image as (H, W, 3 or 4) with row 0 = top.
 
-    Returns ``(rgb, alpha, encoding, fmt)``: ``rgb`` may be a flipped view of
-    Blender's RGBA buffer (the fourth channel is alpha); ``alpha`` says whether
-    that alpha matters (not all 1). encoding is "linear" for
-    float images (Blender hands out scene-linear values) and data/linear
-    colour spaces, else "srgb" (byte images hand out their stored encoding);
-    fmt is the output format matching the source ("PNG8", "PNG16", "EXR").
+    Returns ``(rgb, alpha, encoding, fmt)``. For a byte image (8 bits a channel, Blender
+    hands out code/255) ``rgb`` holds the uint8 codes (``core.io.codes``: a quarter of the
+    float32 memory; the float buffer that ``foreach_get`` needs becomes them in place),
+    else float32; either may be a flipped view of the RGBA buffer (the fourth channel is
+    alpha). ``alpha`` says whether that alpha matters (not all 1). encoding is "linear" for float images (Blender hands out
+    scene-linear values) and data/linear colour spaces, else "srgb" (byte images hand out
+    their stored encoding); fmt is the output format matching the source ("PNG8", "PNG16",
+    "EXR").
     """
     if image.source == 'TILED':
         raise PigmentInputError(f"image '{image.name}' uses UDIM tiles; Pigment supports "
@@ -158,18 +161,19 @@ def read_pixels(image):
     c = n // (w * h)
     buf = np.empty(n, np.float32)
     image.pixels.foreach_get(buf)
-    px = buf.reshape(h, w, c)[::-1]   # a view: core copies it once, top row first
-    if c == 4 or c == 3:
-        rgb = px
-    else:
-        rgb = np.repeat(px[..., :1], 3, axis=-1)
     alpha = False
     if c in (2, 4) and image.alpha_mode != 'NONE':
-        alpha = float(px[..., -1].min()) < 1.0
-        if alpha and c == 2:
+        alpha = float(buf[c - 1::c].min()) < 1.0
+    codes = None if image.is_float else float_buffer_to_codes(buf, (h, w, c))
+    # codes: the 256 MB float buffer of a 4K image shrank to its 64 MB of codes in place
+    # (None: a value that is no code, never seen; the floats are kept)
+    px = (buf.reshape(h, w, c) if codes is None else codes)[::-1]   # a view: top row first
+    if c == 4 or c == 3:
+        rgb = px if (c == 4 and alpha) else px[..., :3]   # views: the unused alpha is not copied
+    else:
+        rgb = np.repeat(px[..., :1], 3, axis=-1)
+        if alpha:
             rgb = np.concatenate([rgb, px[..., 1:2]], axis=-1)
-    if c == 4 and not alpha:
-        rgb = px[..., :3]  # still a view; core's single copy drops the unused alpha
     cs = image.colorspace_settings
     linear_space = cs.is_data or cs.name in ("Non-Color", "Linear Rec.709", "Linear", "Raw",
                                              "Linear CIE-XYZ E", "Linear Rec.2020")

@@ -27,6 +27,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from ..io.codes import codes_to_float
 from ..render.colour_models.cielab import rgb_to_lab
 from ..surface.placement import body_region_of_points
 from ..surface.texels import MeshArrays, rasterize
@@ -110,7 +111,8 @@ def lesion_records(mesh: MeshArrays, lesion_id: np.ndarray, base_rgb: np.ndarray
     ----------
     mesh : MeshArrays whose UVs the texture follows (mm).
     lesion_id : (H, W) int, the run's lesion id channel (row 0 = top).
-    base_rgb, rgb : (H, W, ≥3) float in [0, 1], the texture before and after.
+    base_rgb, rgb : (H, W, ≥3) float in [0, 1] (or uint8 8-bit codes,
+        :func:`core.io.codes.codes_to_float`), the texture before and after.
     encoding : {"srgb", "linear"} of both textures.
     meta : lesion id → extra fields (e.g. ``{"kind": "igh", "seed": 3, "age_steps": 400}``).
     kind : lesion type when ``meta`` does not name one.
@@ -150,8 +152,8 @@ def lesion_records(mesh: MeshArrays, lesion_id: np.ndarray, base_rgb: np.ndarray
         else:
             centre = np.zeros(3)
         region = body_region_of_points(mesh, centre[None])[0]
-        lab0 = rgb_to_lab(base[r0:r1, c0:c1][inside].astype(np.float64), encoding)
-        lab1 = rgb_to_lab(after[r0:r1, c0:c1][inside].astype(np.float64), encoding)
+        lab0 = rgb_to_lab(codes_to_float(base[r0:r1, c0:c1][inside], np.float64), encoding)
+        lab1 = rgb_to_lab(codes_to_float(after[r0:r1, c0:c1][inside], np.float64), encoding)
         dlab = (lab1 - lab0).mean(axis=0)
         shape = None
         if inside.sum() >= MIN_AREA:

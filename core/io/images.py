@@ -26,10 +26,11 @@ from typing import Literal
 
 import numpy as np
 
+from .codes import BYTE_SCALE, codes_to_float
 from .exr import ExrError, read_exr, write_exr
 
 __all__ = ["ImageData", "ImageIOError", "read_image", "write_image", "write_png", "write_texture",
-           "quantise_inplace", "remember_texture_rows"]
+           "quantise_inplace", "remember_texture_rows", "forget_texture_rows"]
 
 _PNG_SIG = b"\x89PNG\r\n\x1a\n"
 _PNG_EXT = (".png",)
@@ -152,7 +153,7 @@ def _from_integer_array(p: str, arr: np.ndarray, bit_depth: int) -> ImageData:
     if arr.dtype not in (np.uint8, np.uint16):
         raise ImageIOError(f"image {p!r} has unsupported sample type {arr.dtype}; "
                            "expected 8 or 16 bits per channel")
-    scale = np.float32(1.0 / (255.0 if arr.dtype == np.uint8 else 65535.0))
+    scale = BYTE_SCALE if arr.dtype == np.uint8 else np.float32(1.0 / 65535.0)
     a = arr.astype(np.float32) * scale
     if a.ndim == 2:
         a = a[..., None]
@@ -483,12 +484,28 @@ def quantise_inplace(img: np.ndarray, bits: int, channels: int) -> np.ndarray:
     return img[..., :channels].astype(np.uint8 if bits == 8 else np.uint16)
 
 
-def _texture_rows(rgb: np.ndarray, bits: int, n: int):
-    """``rows(y0, y1)`` of a float texture quantised per band: no full-size integer copy."""
+def _stored_codes(rgb, y0: int, y1: int) -> np.ndarray | None:
+    """Rows ``y0:y1`` of a texture as its own 8-bit codes, when it holds them there: a uint8
+    array, or a map whose ``byte_rows(y0, y1)`` gives them (a
+    :class:`core.surface.tiles.TiledMap` over a uint8 base, where no lesion tile lies)."""
+    if isinstance(rgb, np.ndarray):
+        return rgb[y0:y1] if rgb.dtype == np.uint8 else None
+    byte_rows = getattr(rgb, "byte_rows", None)
+    return None if byte_rows is None else byte_rows(y0, y1)
+
+
+def _texture_rows(rgb, bits: int, n: int):
+    """``rows(y0, y1)`` of a texture quantised per band: no full-size integer copy. Rows
+    held as 8-bit codes are written as they are for 8 bits (the same bytes: quantising
+    ``codes_to_float(k)`` gives k back for every code)."""
     w = rgb.shape[1]
 
     def rows(y0, y1):
-        q = quantise_inplace(np.array(rgb[y0:y1], np.float32), bits, n).reshape(y1 - y0, w * n)
+        if bits == 8:
+            k = _stored_codes(rgb, y0, y1)
+            if k is not None:
+                return np.ascontiguousarray(k[..., :n]).reshape(y1 - y0, w * n)
+        q = quantise_inplace(codes_to_float(rgb[y0:y1]), bits, n).reshape(y1 - y0, w * n)
         return q if bits == 8 else q.astype(">u2").view(np.uint8)
 
     return rows
@@ -519,18 +536,35 @@ def remember_texture_rows(rgb: np.ndarray, fmt: str, alpha: bool = False,
         _end_pass()
 
 
+def forget_texture_rows() -> int:
+    """Empty the segment memo (the bands :func:`remember_texture_rows` and the writes left
+    in it); returns the compressed bytes it held. Same bytes are written afterwards, the
+    bands are only compressed again. The add-on calls it when a click has written its
+    files: the memo serves the writes of one click (the base's bands, then the result's),
+    and between clicks ~22 MB at 4K (~120 MB at 8K) would add to the next click's peak."""
+    global _segments_bytes
+    with _segments_lock:
+        held = _segments_bytes
+        _segments.clear()
+        _segments_bytes = 0
+    return held
+
+
 def write_texture(path: str | os.PathLike, rgb: np.ndarray, fmt: str, alpha: bool = False) -> None:
     """Write a texture (row 0 = top): ``fmt`` is "PNG8", "PNG16" or "EXR".
 
-    ``rgb`` is (H, W, 3) or (H, W, 4) float32; the fourth channel is written as alpha
-    only when ``alpha`` is True. PNG values are written as given (already in the
-    file's encoding), quantised band by band (``rgb`` is left as it was); EXR gets
-    scene-linear float32 R, G, B (, A).
+    ``rgb`` is (H, W, 3) or (H, W, 4) float32, or uint8 8-bit codes standing for
+    :func:`core.io.codes.codes_to_float` of them (a TiledMap over such a base); the fourth
+    channel is written as alpha only when ``alpha`` is True. PNG values are written as given
+    (already in the file's encoding), quantised band by band (``rgb`` is left as it was;
+    8-bit codes go to a PNG8 as they are); EXR gets scene-linear float32 R, G, B (, A).
     """
     if fmt not in ("PNG8", "PNG16", "EXR"):
         raise ImageIOError(f"fmt = {fmt!r}; allowed: 'PNG8', 'PNG16', 'EXR'")
     n = 4 if (alpha and rgb.shape[2] == 4) else 3
     if fmt == "EXR":
+        if isinstance(rgb, np.ndarray) and rgb.dtype == np.uint8:
+            rgb = codes_to_float(rgb)
         write_exr(path, {c: rgb[..., i] for i, c in enumerate("RGBA"[:n])})
         return
     bits = 16 if fmt == "PNG16" else 8

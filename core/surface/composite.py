@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..io.codes import codes_to_float
 from .padding import pad_islands
 from .resample import SurfaceGeometry
 from .settings import LesionSettings
@@ -122,7 +123,7 @@ class CompositedTexels:
 
     Attributes
     ----------
-    base : (H, W, C) float32 base colour of the target (never modified).
+    base : (H, W, C) base colour of the target, float or uint8 codes (never modified).
     rows, cols : (K,) texels that show a lesion (fully excluded texels dropped).
     base_px, new_px : (K, 3) float32 colour before / after, in the target's encoding.
     mval : (K,) float32 M; ids : (K,) int32 lesion ids (1..n).
@@ -160,7 +161,8 @@ def colour_texels(base: np.ndarray, merged: MergedTexels, sizes: np.ndarray, col
 
     Parameters
     ----------
-    base : (H, W, C) float base colour in [0, 1] (C = 3 or 4).
+    base : (H, W, C) base colour, floats in [0, 1] or uint8 8-bit codes (C = 3 or 4;
+        :class:`core.surface.pipeline.TextureTarget`).
     merged : MergedTexels of the target.
     sizes : (n,) equal-area diameter in mm of each visible lesion, in id order.
     colour : ColourMapping of the simulator (Table 5.1).
@@ -180,7 +182,7 @@ def colour_texels(base: np.ndarray, merged: MergedTexels, sizes: np.ndarray, col
     W = base.shape[1]
     flat, mval, ids = merged.flat, merged.mval, merged.ids
     rows, cols = flat // W, flat % W
-    base_px = np.asarray(base[rows, cols, :3], dtype=np.float32)
+    base_px = codes_to_float(base[rows, cols, :3])     # uint8 codes: floats only here
     if not flat.size:
         empty = np.zeros((0, 3), np.float32)
         return CompositedTexels(base, rows, cols, empty, empty, mval, ids.astype(np.int32), M_d,

@@ -69,7 +69,12 @@ class TextureTarget:
 
     Attributes
     ----------
-    base_rgb : (H, W, 3) or (H, W, 4) float array in [0, 1], row 0 = top (v = 1).
+    base_rgb : (H, W, 3) or (H, W, 4) array, row 0 = top (v = 1): floats in [0, 1], or
+        uint8 8-bit codes k standing for ``float32(k) * float32(1/255)``
+        (:func:`core.io.codes.codes_to_float`, what Blender's ``pixels`` give for a byte
+        image): the same base as either gives the same output bytes, and codes take a
+        quarter of the memory (floats are made only at the lesion texels and in the colour
+        map's tiles). Kept by reference, never modified.
     encoding : {"srgb", "linear"}, how ``base_rgb`` is encoded (Blender byte images: sRGB;
         float images: linear).
     triangles : (n,) int indices into ``mesh.triangles``, or None for all.
@@ -90,8 +95,9 @@ class TextureTarget:
         if img.ndim != 3 or img.shape[2] not in (3, 4) or img.shape[0] < 2 or img.shape[1] < 2:
             raise ValueError(f"base_rgb must have shape (H, W, 3) or (H, W, 4) with H, W >= 2, "
                              f"got {img.shape}")
-        if img.dtype.kind != "f":
-            raise ValueError(f"base_rgb must be a float image in [0, 1], got dtype {img.dtype}")
+        if img.dtype.kind != "f" and img.dtype != np.uint8:
+            raise ValueError(f"base_rgb must be a float image in [0, 1] or uint8 8-bit codes, "
+                             f"got dtype {img.dtype}")
         if self.encoding not in ("srgb", "linear"):
             raise ValueError(f"encoding must be 'srgb' or 'linear', got {self.encoding!r}")
         return img
@@ -587,7 +593,8 @@ def texture_lesions(mesh: MeshArrays, base_rgb: np.ndarray, encoding: str,
 
     The single-target case of :func:`texture_lesions_targets`: the mesh's own UVs (in the
     0–1 tile, islands not overlapping, :func:`core.surface.texels.uv_islands_overlap`) on
-    ``base_rgb`` ((H, W, 3) or (H, W, 4) float in [0, 1], row 0 = top) encoded as
+    ``base_rgb`` ((H, W, 3) or (H, W, 4) float in [0, 1], or uint8 8-bit codes k standing
+    for k·(1/255) as :class:`TextureTarget` says; row 0 = top) encoded as
     ``encoding`` ("srgb" or "linear"). Returns its TextureResult.
     """
     job = LesionJob(mesh, base_rgb, encoding, settings, simulator=simulator)

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..io.codes import codes_to_float
+
 UDIM_MESSAGE = "UV maps spanning UDIM tiles are not supported yet"
 
 __all__ = ["MeshArrays", "TexelSamples", "TexelMap", "UDIM_MESSAGE", "triangle_areas_mm2",
@@ -578,7 +580,8 @@ def transfer_base_colour(mesh: MeshArrays, base_rgb: np.ndarray, new_tri_uvs: np
     Parameters
     ----------
     mesh : MeshArrays with the *old* UVs.
-    base_rgb : (H, W, C) float image painted on the old UVs.
+    base_rgb : (H, W, C) float image painted on the old UVs (or uint8 8-bit codes,
+        :func:`core.io.codes.codes_to_float`; a float copy is made).
     new_tri_uvs : (T, 3, 2) from :func:`make_atlas`.
     size : (H, W) of the new texture; defaults to the old one's.
     margin : texels of padding beyond the new islands (0–64).
@@ -588,6 +591,8 @@ def transfer_base_colour(mesh: MeshArrays, base_rgb: np.ndarray, new_tri_uvs: np
     img = np.asarray(base_rgb)
     if img.ndim != 3 or img.shape[2] not in (3, 4):
         raise ValueError(f"base_rgb must have shape (H, W, 3) or (H, W, 4), got {img.shape}")
+    if img.dtype == np.uint8:          # 8-bit codes: sampled as the floats they stand for
+        img = codes_to_float(img)
     new = np.asarray(new_tri_uvs, dtype=np.float32)
     if new.shape != mesh.tri_uvs.shape:
         raise ValueError(f"new_tri_uvs must have shape {mesh.tri_uvs.shape}, got {new.shape}")

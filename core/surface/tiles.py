@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..io.codes import codes_to_float
+
 __all__ = ["TILE", "TiledMap", "count_nonzero"]
 
 #: tile edge in texels (the tile of the data EXR, :data:`core.io.exr.TILE`)
@@ -36,8 +38,10 @@ class TiledMap(np.lib.mixins.NDArrayOperatorsMixin):
     fill : scalar background where ``background`` is None (M_d, 0, False).
     background : array of ``shape`` or None
         The values of every texel no tile holds, cast to ``dtype`` when read (the base
-        colour for the colour map). Kept by reference: it must not change while the map is
-        used (the pipeline never modifies its inputs).
+        colour for the colour map). A uint8 background of a float map holds 8-bit codes and
+        is read as :func:`core.io.codes.codes_to_float` of them (a byte image's base colour,
+        a quarter of the float32 memory). Kept by reference: it must not change while the
+        map is used (the pipeline never modifies its inputs).
 
     Attributes
     ----------
@@ -111,7 +115,21 @@ class TiledMap(np.lib.mixins.NDArrayOperatorsMixin):
         """A new dense array: the background of the window."""
         if self.background is None:
             return np.full((r1 - r0, c1 - c0) + self.shape[2:], self.fill, self.dtype)
+        if self._codes():
+            return codes_to_float(self.background[r0:r1, c0:c1], self.dtype)
         return np.array(self.background[r0:r1, c0:c1], dtype=self.dtype, copy=True)
+
+    def _codes(self) -> bool:
+        """Whether the background holds 8-bit codes of a float map."""
+        return self.dtype.kind == "f" and getattr(self.background, "dtype", None) == np.uint8
+
+    def byte_rows(self, y0: int, y1: int) -> np.ndarray | None:
+        """Rows ``y0:y1`` as the background's own 8-bit codes (a view) when the background
+        holds codes and no tile lies in those rows, else None: the PNG writer
+        (:func:`core.io.images.write_texture`) then writes them without quantising."""
+        if not self._codes() or self.touched_rows(y0, y1):
+            return None
+        return self.background[y0:y1]
 
     def _tile(self, k: int) -> np.ndarray:
         t = self.tiles.get(k)

@@ -63,6 +63,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ...io.codes import codes_to_float
 from ..colour_params import ColourMapping
 from .cielab import (REFERENCE_L, check_density_inputs, check_encoding, lab_to_rgb,
                      normalised_density, rgb_to_lab)
@@ -303,7 +304,7 @@ def _codes_8bit(flat: np.ndarray, encoding: str) -> np.ndarray:
     close to sRGB's, so dark colours keep a fine step)."""
     codes = np.empty(flat.shape[0], np.uint32)
     for k in range(0, flat.shape[0], 4 * _CHUNK):
-        c = np.array(flat[k:k + 4 * _CHUNK], np.float32)      # a copy: the input is untouched
+        c = codes_to_float(flat[k:k + 4 * _CHUNK])     # a copy: the input is untouched
         if encoding == "linear":
             np.sqrt(np.maximum(c, 0.0, out=c), out=c)
         np.clip(c, 0.0, 1.0, out=c)
@@ -332,7 +333,7 @@ def invert_image(rgb: np.ndarray, encoding: str = "srgb", layers: SkinLayers = S
     rgb = np.asarray(rgb)
     flat = rgb.reshape(-1, 3)
     if flat.shape[0] < _QUANTISE_FROM:
-        return invert(rgb, encoding, layers)
+        return invert(codes_to_float(rgb) if rgb.dtype == np.uint8 else rgb, encoding, layers)
     codes = _codes_8bit(flat, encoding)
     present = np.zeros(1 << 24, bool)
     present[codes] = True

@@ -151,3 +151,35 @@ def test_the_preset_colour_model_applies_unless_the_setting_names_one():
     assert not np.array_equal(cie.rgb, bio.rgb)
     assert LesionSettings().with_colour_model(None).colour_model == "cielab"
     assert LesionSettings(colour_model="cielab").with_colour_model("biophysical").colour_model == "cielab"
+
+
+@pytest.mark.parametrize("colour_model, channels", [("cielab", 4), ("biophysical", 3)])
+def test_a_base_of_8_bit_codes_gives_the_bytes_of_the_same_base_as_floats(tmp_path, colour_model,
+                                                                          channels):
+    """Blender's byte images reach the core as uint8 codes (a quarter of the memory): every
+    map and every written file is the one the same base as float32 k·(1/255) gives."""
+    from core.io.codes import codes_to_float
+
+    rng = np.random.default_rng(3)
+    codes = rng.integers(120, 230, (256, 256, channels), dtype=np.uint8)
+    if channels == 4:
+        codes[..., 3] = rng.integers(200, 256, (256, 256), dtype=np.uint8)
+    floats = codes_to_float(codes)
+    st = LesionSettings(placement="points", points_mm=((-20.0, 10.0, 0.0), (25.0, -20.0, 0.0)),
+                        diameter_mm=(12.0, 12.0), colour_model=colour_model,
+                        outputs=("rgb", "density", "lesion_id", "footprint"))
+    keep = codes.copy()
+    a = texture_lesions(grid_plane(10), codes, "srgb", st, simulator=DiskSimulator())
+    b = texture_lesions(grid_plane(10), floats, "srgb", st, simulator=DiskSimulator())
+    np.testing.assert_array_equal(codes, keep)                      # input untouched
+    assert set(a.maps) == set(b.maps) and a.report["texels_changed"] > 500
+    for name in a.maps:
+        np.testing.assert_array_equal(np.asarray(a.maps[name]), np.asarray(b.maps[name]))
+        assert np.asarray(a.maps[name]).dtype == np.asarray(b.maps[name]).dtype
+    for tag, res in (("a", a), ("b", b)):
+        write_maps(res.maps, tmp_path / f"{tag}.png", tmp_path / f"{tag}.exr", "PNG8",
+                   alpha=channels == 4)
+    names = ["png", "exr"] + (["_chromophores.exr"] if colour_model == "biophysical" else [])
+    for n in names:
+        fa, fb = (tmp_path / (f"{t}.{n}" if "." not in n else f"{t}{n}") for t in "ab")
+        assert fa.read_bytes() == fb.read_bytes(), n

@@ -257,7 +257,7 @@ def test_bad_images_are_named():
     with pytest.raises(ValueError, match="base_rgb"):
         texture_lesions(mesh, np.zeros((64, 64), np.float32), "srgb", simulator=DiskSimulator())
     with pytest.raises(ValueError, match="base_rgb"):
-        texture_lesions(mesh, np.zeros((64, 64, 3), np.uint8), "srgb", simulator=DiskSimulator())
+        texture_lesions(mesh, np.zeros((64, 64, 3), np.uint16), "srgb", simulator=DiskSimulator())
     with pytest.raises(ValueError, match="encoding"):
         texture_lesions(mesh, flat_base(64), "rec709", simulator=DiskSimulator())
 
