@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.io.codes import float_buffer_to_codes
+from ..core.io.images import texture_rows_parked
+from .memory import return_freed_memory
 from .mesh_io import PigmentInputError
 
 __all__ = ["BaseColour", "find_base_colour", "read_pixels", "read_tile_pixels", "tile_file",
@@ -159,12 +161,14 @@ def read_pixels(image):
     if w == 0 or h == 0 or n == 0:
         raise PigmentInputError(f"image '{image.name}' could not be loaded (no pixels)")
     c = n // (w * h)
-    buf = np.empty(n, np.float32)
-    image.pixels.foreach_get(buf)
-    alpha = False
-    if c in (2, 4) and image.alpha_mode != 'NONE':
-        alpha = float(buf[c - 1::c].min()) < 1.0
-    codes = None if image.is_float else float_buffer_to_codes(buf, (h, w, c))
+    with texture_rows_parked():       # the PNG memo waits on disk while the floats exist
+        return_freed_memory()
+        buf = np.empty(n, np.float32)
+        image.pixels.foreach_get(buf)
+        alpha = False
+        if c in (2, 4) and image.alpha_mode != 'NONE':
+            alpha = float(buf[c - 1::c].min()) < 1.0
+        codes = None if image.is_float else float_buffer_to_codes(buf, (h, w, c))
     # codes: the 256 MB float buffer of a 4K image shrank to its 64 MB of codes in place
     # (None: a value that is no code, never seen; the floats are kept)
     px = (buf.reshape(h, w, c) if codes is None else codes)[::-1]   # a view: top row first

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -17,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import engine, image_files, material_io, mesh_io
-from ..core.io.images import forget_texture_rows
+from .memory import return_freed_memory
 from ..core.surface.outputs import CHROMOPHORE_MAPS, chromophore_path, reencoded_rgb, write_maps
 from .mesh_io import PigmentInputError
 
@@ -180,7 +179,6 @@ def mesh_objects(objects) -> list:
 def plan_objects(scene, objects, opts: engine.RunOptions) -> list[Plan]:
     """Check the options and every object; start one job per object. Changes nothing."""
     opts.validate()
-    return_freed_memory()          # before the click's largest buffer (read_pixels)
     objects = mesh_objects(objects)
     if not objects:
         raise PigmentInputError("Nothing selected: select a skin mesh object")
@@ -371,24 +369,8 @@ def apply_plans(plans: list[Plan]) -> list[dict]:
             wire_plan(plan) for plan in plans]
     for plan in plans:
         release(plan)
-    forget_texture_rows()          # the PNG memo served this click's writes
     return_freed_memory()
     return runs
-
-
-def return_freed_memory() -> None:
-    """Give the C heap's free memory back to the system (glibc's ``malloc_trim``; nothing
-    on other systems). What a click frees (band buffers of the PNG writer's threads, texel
-    lists, tiles) otherwise stays in the process, ~40 MB at 4K, and adds to the next click's
-    peak: that peak is reached while Blender's pixels are read (docs/performance.md)."""
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        import ctypes
-
-        ctypes.CDLL("libc.so.6").malloc_trim(0)
-    except (OSError, AttributeError):     # not glibc (musl): nothing to trim
-        pass
 
 
 def release(plan) -> None:

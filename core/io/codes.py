@@ -21,7 +21,7 @@ __all__ = ["BYTE_SCALE", "codes_to_float", "float_buffer_to_codes"]
 #: float32(1/255): a code k stands for float32(k) * BYTE_SCALE
 BYTE_SCALE = np.float32(1.0 / 255.0)
 
-_SLICE = 1 << 18          # values per slice of :func:`float_buffer_to_codes` (1 MB of float32)
+_SLICE = 1 << 16          # values per slice of :func:`float_buffer_to_codes` (256 KB of float32)
 
 
 def codes_to_float(a: np.ndarray, dtype=np.float32) -> np.ndarray:
@@ -45,8 +45,7 @@ def _codes_of(f: np.ndarray) -> np.ndarray | None:
     −0.0 and NaN are not), else None."""
     q = f * np.float32(255.0)
     q += np.float32(0.5)
-    np.clip(q, 0.0, 255.0, out=q)
-    with np.errstate(invalid="ignore"):              # NaN: fails the check below
+    with np.errstate(invalid="ignore"):    # NaN, inf, out of 0…255: any k, the check fails
         k = q.astype(np.uint8)
     back = k.astype(np.float32)
     back *= BYTE_SCALE

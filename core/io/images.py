@@ -14,15 +14,17 @@ decoded here with :mod:`zlib` (non-interlaced only). Row 0 is the top row.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import struct
+import tempfile
 import threading
 import zlib
 from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Literal
+from typing import Iterator, Literal
 
 import numpy as np
 
@@ -30,7 +32,7 @@ from .codes import BYTE_SCALE, codes_to_float
 from .exr import ExrError, read_exr, write_exr
 
 __all__ = ["ImageData", "ImageIOError", "read_image", "write_image", "write_png", "write_texture",
-           "quantise_inplace", "remember_texture_rows", "forget_texture_rows"]
+           "quantise_inplace", "remember_texture_rows", "texture_rows_parked"]
 
 _PNG_SIG = b"\x89PNG\r\n\x1a\n"
 _PNG_EXT = (".png",)
@@ -536,18 +538,47 @@ def remember_texture_rows(rgb: np.ndarray, fmt: str, alpha: bool = False,
         _end_pass()
 
 
-def forget_texture_rows() -> int:
-    """Empty the segment memo (the bands :func:`remember_texture_rows` and the writes left
-    in it); returns the compressed bytes it held. Same bytes are written afterwards, the
-    bands are only compressed again. The add-on calls it when a click has written its
-    files: the memo serves the writes of one click (the base's bands, then the result's),
-    and between clicks ~22 MB at 4K (~120 MB at 8K) would add to the next click's peak."""
+@contextlib.contextmanager
+def texture_rows_parked() -> Iterator[None]:
+    """While the ``with`` block runs, the segment memo waits in an anonymous temporary file
+    (deleted when closed) instead of the process's memory; afterwards it is back as it was
+    (what was added meanwhile kept too, the byte bound kept). Same bytes are written.
+
+    For the moment a click needs the most memory (the add-on's float buffer of Blender's
+    pixels, 256 MB at 4K): the memo, ~22 MB at 4K and ~120 MB at 8K between clicks, then
+    costs a 20 ms round trip through the file system instead of adding to the peak. Freed
+    segments return to the system only when the heap is trimmed (the add-on does).
+    """
     global _segments_bytes
     with _segments_lock:
-        held = _segments_bytes
+        parked = list(_segments.items())
         _segments.clear()
         _segments_bytes = 0
-    return held
+    if not parked:
+        yield
+        return
+    f = tempfile.TemporaryFile()
+    index = []
+    try:
+        for key, (seg, adler, last) in parked:
+            f.write(seg)
+            index.append((key, len(seg), adler, last))
+        parked.clear()
+        del seg
+        yield
+    finally:
+        f.seek(0)
+        back = OrderedDict((key, [f.read(n), adler, last]) for key, n, adler, last in index)
+        f.close()
+        with _segments_lock:
+            for key, v in _segments.items():      # added meanwhile: newer, so after
+                back.pop(key, None)
+                back[key] = v
+            _segments.clear()
+            _segments.update(back)
+            _segments_bytes = sum(len(v[0]) for v in _segments.values())
+            while _segments_bytes > PNG_MEMO_BYTES and _segments:
+                _segments_bytes -= len(_segments.popitem(last=False)[1][0])
 
 
 def write_texture(path: str | os.PathLike, rgb: np.ndarray, fmt: str, alpha: bool = False) -> None:

@@ -225,3 +225,25 @@ def test_remembered_base_rows_are_what_the_texture_write_reuses(tmp_path):
     images.remember_texture_rows(base, "PNG16", stop=stop)   # stopped: nothing done
     images.remember_texture_rows(base, "EXR")                # EXR: nothing to remember
     assert len(images._segments) == 0
+
+
+def test_a_parked_memo_leaves_memory_and_comes_back_with_what_was_added_meanwhile(tmp_path):
+    from core.io import images
+
+    px = np.random.default_rng(8).integers(0, 256, (70, 40, 3), dtype=np.uint8)
+    other = np.random.default_rng(9).integers(0, 256, (40, 40, 3), dtype=np.uint8)
+    images._segments.clear()
+    images.write_png(tmp_path / "a.png", px)
+    held = dict(images._segments)
+    with images.texture_rows_parked():
+        assert len(images._segments) == 0 and images._segments_bytes == 0
+        images.write_png(tmp_path / "o.png", other)          # 3 bands added meanwhile
+    assert len(images._segments) == 5 + 3
+    assert images._segments_bytes == sum(len(v[0]) for v in images._segments.values())
+    assert all(images._segments[k][:2] == v[:2] for k, v in held.items())
+    assert list(images._segments)[:5] == list(held)          # older first: the LRU order kept
+    images.write_png(tmp_path / "b.png", px)                 # every band remembered: same bytes
+    assert len(images._segments) == 8
+    assert (tmp_path / "a.png").read_bytes() == (tmp_path / "b.png").read_bytes()
+    images._segments.clear()
+    images._segments_bytes = 0
