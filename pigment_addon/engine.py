@@ -12,7 +12,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-__all__ = ["RunOptions", "body_regions", "start", "start_targets", "Job"]
+__all__ = ["RunOptions", "body_regions", "import_core_ahead", "start", "start_targets", "Job"]
 
 
 @dataclass
@@ -201,6 +201,22 @@ class Job:
             if progress is not None:
                 progress(self.progress)
         return self.results
+
+
+def import_core_ahead() -> None:
+    """Import what core's stages import on first use (``core.surface.pipeline.DEPENDENCIES``,
+    ~0.3 s) in a background thread, once per session: started when a click begins, it runs
+    while Blender decodes and hands out the pixels (which lets other threads run), so the
+    first click does not wait for it in placement. Nothing when they are imported already."""
+    import sys
+    import threading
+
+    from ..core.surface import pipeline as surface_lesions
+
+    if all(name in sys.modules for name in surface_lesions.DEPENDENCIES):
+        return
+    threading.Thread(target=surface_lesions.import_dependencies, name="pigment-imports",
+                     daemon=True).start()
 
 
 def start(mesh, base_rgb, encoding, opts: RunOptions) -> Job:

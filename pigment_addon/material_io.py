@@ -17,6 +17,7 @@ import numpy as np
 
 from ..core.io.codes import float_buffer_to_codes
 from ..core.io.images import texture_rows_parked
+from ..core.surface.pipeline import import_dependencies
 from .memory import return_freed_memory
 from .mesh_io import PigmentInputError
 
@@ -161,6 +162,9 @@ def read_pixels(image):
     if w == 0 or h == 0 or n == 0:
         raise PigmentInputError(f"image '{image.name}' could not be loaded (no pixels)")
     c = n // (w * h)
+    # (``len(pixels)`` made Blender decode the file; the first click's imports ran meanwhile,
+    # engine.import_core_ahead: they finish before the float buffer is made, not beside it)
+    import_dependencies()
     with texture_rows_parked():       # the PNG memo waits on disk while the floats exist
         return_freed_memory()
         buf = np.empty(n, np.float32)

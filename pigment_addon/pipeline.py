@@ -179,6 +179,7 @@ def mesh_objects(objects) -> list:
 def plan_objects(scene, objects, opts: engine.RunOptions) -> list[Plan]:
     """Check the options and every object; start one job per object. Changes nothing."""
     opts.validate()
+    engine.import_core_ahead()     # a session's first click: scipy loads while pixels are read
     objects = mesh_objects(objects)
     if not objects:
         raise PigmentInputError("Nothing selected: select a skin mesh object")

@@ -35,6 +35,7 @@ texel of the whole atlas except the output maps.
 """
 from __future__ import annotations
 
+import importlib
 import math
 import time
 from dataclasses import dataclass, field
@@ -56,11 +57,25 @@ from .simulate import (ClusterRun, PresetSimulator, SimulatedCluster, check_stag
 from .texels import MeshArrays
 from .tiles import count_nonzero
 
-__all__ = ["LesionSettings", "TextureResult", "PatchSpec", "TextureTarget", "Placement",
+__all__ = ["DEPENDENCIES", "import_dependencies",
+           "LesionSettings", "TextureResult", "PatchSpec", "TextureTarget", "Placement",
            "ResampledCluster", "LesionTexels", "place", "cluster", "simulate", "resample", "resample_stages",
            "composite", "pad", "write", "TargetsJob", "LesionJob", "texture_lesions",
            "texture_lesions_targets", "Cancelled", "irregularity_term", "colour_variation_term",
            "lesion_shades"]
+
+
+#: What the stages import on first use (scipy's graphs, k-d trees, image filters and special
+#: functions: ~0.3 s and ~47 MB at once): :func:`import_dependencies` imports them ahead.
+DEPENDENCIES = ("scipy.sparse.csgraph", "scipy.spatial", "scipy.ndimage", "scipy.special")
+
+
+def import_dependencies() -> None:
+    """Import :data:`DEPENDENCIES` now (the add-on does it in a thread while Blender decodes
+    and hands out the base colour's pixels, so a session's first click does not wait for
+    them afterwards). Changes no result."""
+    for name in DEPENDENCIES:
+        importlib.import_module(name)
 
 
 @dataclass(frozen=True)

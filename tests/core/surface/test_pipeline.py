@@ -681,3 +681,29 @@ def test_udim_tiles_give_the_single_texture_run_split_in_two_bit_for_bit():
         cut = np.concatenate([t1001.maps[name][:, :128], t1002.maps[name][:, 128:]], axis=1)
         np.testing.assert_array_equal(cut, one.maps[name])
     assert (t1001.lesion_id[:, 128:] == 0).all() and (t1002.lesion_id[:, :128] == 0).all()
+
+
+def test_the_imports_done_ahead_cover_every_scipy_module_the_stages_import():
+    """``import_dependencies`` (the add-on runs it while Blender decodes the pixels) must name
+    what the stages import on first use, or a session's first click waits for the rest."""
+    import ast
+    import pathlib
+    import sys
+
+    from core.surface.pipeline import DEPENDENCIES, import_dependencies
+
+    root = pathlib.Path(__file__).resolve().parents[3] / "core"
+    used = set()
+    for sub in ("surface", "model", "render", "io"):
+        for path in (root / sub).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+                if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("scipy"):
+                    used.update(f"scipy.{a.name}" if node.module == "scipy" else node.module
+                                for a in node.names)
+                elif isinstance(node, ast.Import):
+                    used.update(a.name for a in node.names if a.name.startswith("scipy"))
+    assert used, "no scipy imports found: the scan is broken"
+    missing = sorted(m for m in used if not any(d == m or d.startswith(m + ".") for d in DEPENDENCIES))
+    assert not missing, f"add {missing} to core.surface.pipeline.DEPENDENCIES"
+    import_dependencies()
+    assert all(d in sys.modules for d in DEPENDENCIES)
