@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import engine, image_files, material_io, mesh_io
+from .memory import return_freed_memory
 from ..core.surface.outputs import CHROMOPHORE_MAPS, chromophore_path, reencoded_rgb, write_maps
 from .mesh_io import PigmentInputError
 
@@ -178,6 +179,7 @@ def mesh_objects(objects) -> list:
 def plan_objects(scene, objects, opts: engine.RunOptions) -> list[Plan]:
     """Check the options and every object; start one job per object. Changes nothing."""
     opts.validate()
+    engine.import_core_ahead()     # a session's first click: scipy loads while pixels are read
     objects = mesh_objects(objects)
     if not objects:
         raise PigmentInputError("Nothing selected: select a skin mesh object")
@@ -368,6 +370,7 @@ def apply_plans(plans: list[Plan]) -> list[dict]:
             wire_plan(plan) for plan in plans]
     for plan in plans:
         release(plan)
+    return_freed_memory()
     return runs
 
 

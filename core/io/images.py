@@ -14,22 +14,25 @@ decoded here with :mod:`zlib` (non-interlaced only). Row 0 is the top row.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import struct
+import tempfile
 import threading
 import zlib
 from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Literal
+from typing import Iterator, Literal
 
 import numpy as np
 
+from .codes import BYTE_SCALE, codes_to_float
 from .exr import ExrError, read_exr, write_exr
 
 __all__ = ["ImageData", "ImageIOError", "read_image", "write_image", "write_png", "write_texture",
-           "quantise_inplace", "remember_texture_rows"]
+           "quantise_inplace", "remember_texture_rows", "texture_rows_parked"]
 
 _PNG_SIG = b"\x89PNG\r\n\x1a\n"
 _PNG_EXT = (".png",)
@@ -152,7 +155,7 @@ def _from_integer_array(p: str, arr: np.ndarray, bit_depth: int) -> ImageData:
     if arr.dtype not in (np.uint8, np.uint16):
         raise ImageIOError(f"image {p!r} has unsupported sample type {arr.dtype}; "
                            "expected 8 or 16 bits per channel")
-    scale = np.float32(1.0 / (255.0 if arr.dtype == np.uint8 else 65535.0))
+    scale = BYTE_SCALE if arr.dtype == np.uint8 else np.float32(1.0 / 65535.0)
     a = arr.astype(np.float32) * scale
     if a.ndim == 2:
         a = a[..., None]
@@ -483,12 +486,28 @@ def quantise_inplace(img: np.ndarray, bits: int, channels: int) -> np.ndarray:
     return img[..., :channels].astype(np.uint8 if bits == 8 else np.uint16)
 
 
-def _texture_rows(rgb: np.ndarray, bits: int, n: int):
-    """``rows(y0, y1)`` of a float texture quantised per band: no full-size integer copy."""
+def _stored_codes(rgb, y0: int, y1: int) -> np.ndarray | None:
+    """Rows ``y0:y1`` of a texture as its own 8-bit codes, when it holds them there: a uint8
+    array, or a map whose ``byte_rows(y0, y1)`` gives them (a
+    :class:`core.surface.tiles.TiledMap` over a uint8 base, where no lesion tile lies)."""
+    if isinstance(rgb, np.ndarray):
+        return rgb[y0:y1] if rgb.dtype == np.uint8 else None
+    byte_rows = getattr(rgb, "byte_rows", None)
+    return None if byte_rows is None else byte_rows(y0, y1)
+
+
+def _texture_rows(rgb, bits: int, n: int):
+    """``rows(y0, y1)`` of a texture quantised per band: no full-size integer copy. Rows
+    held as 8-bit codes are written as they are for 8 bits (the same bytes: quantising
+    ``codes_to_float(k)`` gives k back for every code)."""
     w = rgb.shape[1]
 
     def rows(y0, y1):
-        q = quantise_inplace(np.array(rgb[y0:y1], np.float32), bits, n).reshape(y1 - y0, w * n)
+        if bits == 8:
+            k = _stored_codes(rgb, y0, y1)
+            if k is not None:
+                return np.ascontiguousarray(k[..., :n]).reshape(y1 - y0, w * n)
+        q = quantise_inplace(codes_to_float(rgb[y0:y1]), bits, n).reshape(y1 - y0, w * n)
         return q if bits == 8 else q.astype(">u2").view(np.uint8)
 
     return rows
@@ -519,18 +538,64 @@ def remember_texture_rows(rgb: np.ndarray, fmt: str, alpha: bool = False,
         _end_pass()
 
 
+@contextlib.contextmanager
+def texture_rows_parked() -> Iterator[None]:
+    """While the ``with`` block runs, the segment memo waits in an anonymous temporary file
+    (deleted when closed) instead of the process's memory; afterwards it is back as it was
+    (what was added meanwhile kept too, the byte bound kept). Same bytes are written.
+
+    For the moment a click needs the most memory (the add-on's float buffer of Blender's
+    pixels, 256 MB at 4K): the memo, ~22 MB at 4K and ~120 MB at 8K between clicks, then
+    costs a 20 ms round trip through the file system instead of adding to the peak. Freed
+    segments return to the system only when the heap is trimmed (the add-on does).
+    """
+    global _segments_bytes
+    with _segments_lock:
+        parked = list(_segments.items())
+        _segments.clear()
+        _segments_bytes = 0
+    if not parked:
+        yield
+        return
+    f = tempfile.TemporaryFile()
+    index = []
+    try:
+        for key, (seg, adler, last) in parked:
+            f.write(seg)
+            index.append((key, len(seg), adler, last))
+        parked.clear()
+        del seg
+        yield
+    finally:
+        f.seek(0)
+        back = OrderedDict((key, [f.read(n), adler, last]) for key, n, adler, last in index)
+        f.close()
+        with _segments_lock:
+            for key, v in _segments.items():      # added meanwhile: newer, so after
+                back.pop(key, None)
+                back[key] = v
+            _segments.clear()
+            _segments.update(back)
+            _segments_bytes = sum(len(v[0]) for v in _segments.values())
+            while _segments_bytes > PNG_MEMO_BYTES and _segments:
+                _segments_bytes -= len(_segments.popitem(last=False)[1][0])
+
+
 def write_texture(path: str | os.PathLike, rgb: np.ndarray, fmt: str, alpha: bool = False) -> None:
     """Write a texture (row 0 = top): ``fmt`` is "PNG8", "PNG16" or "EXR".
 
-    ``rgb`` is (H, W, 3) or (H, W, 4) float32; the fourth channel is written as alpha
-    only when ``alpha`` is True. PNG values are written as given (already in the
-    file's encoding), quantised band by band (``rgb`` is left as it was); EXR gets
-    scene-linear float32 R, G, B (, A).
+    ``rgb`` is (H, W, 3) or (H, W, 4) float32, or uint8 8-bit codes standing for
+    :func:`core.io.codes.codes_to_float` of them (a TiledMap over such a base); the fourth
+    channel is written as alpha only when ``alpha`` is True. PNG values are written as given
+    (already in the file's encoding), quantised band by band (``rgb`` is left as it was;
+    8-bit codes go to a PNG8 as they are); EXR gets scene-linear float32 R, G, B (, A).
     """
     if fmt not in ("PNG8", "PNG16", "EXR"):
         raise ImageIOError(f"fmt = {fmt!r}; allowed: 'PNG8', 'PNG16', 'EXR'")
     n = 4 if (alpha and rgb.shape[2] == 4) else 3
     if fmt == "EXR":
+        if isinstance(rgb, np.ndarray) and rgb.dtype == np.uint8:
+            rgb = codes_to_float(rgb)
         write_exr(path, {c: rgb[..., i] for i, c in enumerate("RGBA"[:n])})
         return
     bits = 16 if fmt == "PNG16" else 8
