@@ -25,6 +25,7 @@ from .clusters import Cluster, patch_coords
 from .texels import MeshArrays, TexelSamples, interpolate_corners, rasterize, vertex_normals
 
 __all__ = ["SurfaceIndex", "SurfaceGeometry", "PatchTexels", "PatchField", "ClusterTexels",
+           "FRONT_LEVEL", "FRONT_FILL", "FRONT_REACH", "FRONT_FLOOR", "front_fields", "front_transfer",
            "patch_texels", "patch_field", "sample_patch", "resample_cluster", "merge_clusters",
            "texel_exclusion"]
 
@@ -201,6 +202,23 @@ def patch_texels(geo: SurfaceGeometry, cl: Cluster, normal_agreement: float,
                        s.bary[keep])
 
 
+#: The lesion's border drawn at this fraction of the local plateau of |M − M_d| (thesis
+#: §4.5.1 segments at "higher than a specified threshold"; about half of M's excursion is
+#: where the melanocyte front F is, below it the melanosome halo of D_m; docs/model.md,
+#: "Sharp border").
+FRONT_LEVEL = 0.4
+#: Just inside the front the lesion's M is at least this fraction of the local plateau (the
+#: accumulation ramp behind the front is folded into the step; the floor fades out between
+#: 0.5 and 1.5 FRONT_REACH elements inside, so the variegation deeper in is M's own).
+FRONT_FILL = 0.9
+#: Radius in elements of the local plateau (maximum filter): the width of M's ramp across
+#: the front (halo ≈ 1.4 elements outside, accumulation ≈ 1–2 inside).
+FRONT_REACH = 4
+#: The local plateau is never below this fraction of its region's peak, so the far halo of
+#: a lesion (tiny M, tiny local maximum) is not read as a front of its own.
+FRONT_FLOOR = 0.35
+
+
 @dataclass
 class PatchField:
     """A cluster's grid ready to sample: deviation from M_d, prefiltered and faded at the rim.
@@ -213,6 +231,11 @@ class PatchField:
         :data:`core.model.growth.THRESHOLD`.
     clipped : bool, the lesion reached the patch rim (faded there).
     mm_per_texel : float, median texel size the grid was prefiltered for.
+    plateau : (n, n) float32 or None, local plateau of |dev| (:data:`FRONT_REACH`), for the
+        sharp border of :func:`front_transfer`; None draws M as it is.
+    front : (n, n) float32 or None, |dev| / plateau (1 inside, 0 far out).
+    front_slope : (n, n) float32 or None, |∇ front| per element.
+    front_depth : (n, n) float32 or None, distance in elements inside the front.
     """
 
     dev: np.ndarray
@@ -220,12 +243,72 @@ class PatchField:
     region_mm: np.ndarray
     clipped: bool
     mm_per_texel: float
+    plateau: np.ndarray | None = None
+    front: np.ndarray | None = None
+    front_slope: np.ndarray | None = None
+    front_depth: np.ndarray | None = None
 
 
-def patch_field(cl: Cluster, M: np.ndarray, M_d: float, mm_per_texel: float) -> PatchField:
+def front_fields(dev: np.ndarray, labels: np.ndarray, reach: int = FRONT_REACH,
+                 floor: float = FRONT_FLOOR, level: float = FRONT_LEVEL
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(plateau, front, |∇ front|, depth) of a grid's |dev| for :func:`front_transfer`.
+
+    plateau: maximum of |dev| within ``reach`` elements (a disk), at least
+    ``floor`` × the peak of the element's region (``labels``); front = |dev| / plateau in
+    [0, 1]; its gradient magnitude per element (central differences); depth: distance in
+    elements inside the front (front ≥ ``level``), 0 outside.
+    """
+    from scipy import ndimage
+
+    a = np.abs(dev).astype(np.float32)
+    r = int(reach)
+    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
+    P = ndimage.maximum_filter(a, footprint=yy * yy + xx * xx <= r * r + r, mode="constant",
+                               cval=0.0)
+    if labels.any():
+        peak = ndimage.maximum(a, labels, index=np.arange(int(labels.max()) + 1))
+        P = np.maximum(P, np.float32(floor) * np.asarray(peak, np.float32)[labels])
+    P = np.maximum(P, a)
+    front = np.where(P > 0, a / np.where(P > 0, P, 1.0), 0.0).astype(np.float32)
+    gy, gx = np.gradient(front)
+    depth = ndimage.distance_transform_edt(front >= level).astype(np.float32)
+    return P.astype(np.float32), front, np.hypot(gy, gx).astype(np.float32), depth
+
+
+def front_transfer(a: np.ndarray, plateau: np.ndarray, front: np.ndarray, slope_px: np.ndarray,
+                   depth: np.ndarray, level: float = FRONT_LEVEL, fill: float = FRONT_FILL,
+                   reach: float = FRONT_REACH) -> np.ndarray:
+    """|M − M_d| drawn with a sharp border: the colour follows the melanocyte front.
+
+    The simulated M rises over ~3 elements across the border (melanosome diffusion D_m makes
+    a halo outside the F front, accumulation a ramp inside), which on the add-on's coarse
+    elements is 0.5–1.5 mm: an airbrushed edge, where real lentigines are sharply demarcated.
+    The front is where M reaches ``level`` × its local plateau (the F front; thesis §4.5.1,
+    Fig. 4.5: the lesion is what lies above a threshold). Outside it the value is 0; across
+    it it steps over one texel (``slope_px``: |∇ front| per texel; a linear ramp of one texel
+    is the box-filtered, anti-aliased step) to at least ``fill`` × the plateau, a floor that
+    fades out over ``reach`` elements of ``depth`` inside the front (the ramp behind the
+    front is folded into the step; deeper inside M is as simulated, variegation and all).
+    The outline is the level set of the bilinear M, so it keeps the element-by-element
+    irregularity of the front.
+
+    Parameters: per texel, ``a`` = |M − M_d|, and ``plateau``, ``front`` (a / plateau),
+    ``slope_px`` and ``depth`` sampled from :func:`front_fields`' grids. Returns the new
+    |M − M_d|.
+    """
+    s = np.clip(0.5 + (front - level) / np.maximum(slope_px, 1e-6), 0.0, 1.0)
+    w = np.clip(1.5 - depth / float(reach), 0.0, 1.0)
+    return (s * (a + w * np.maximum(fill * plateau - a, 0.0))).astype(np.float32)
+
+
+def patch_field(cl: Cluster, M: np.ndarray, M_d: float, mm_per_texel: float,
+                sharp: bool = True) -> PatchField:
     """Prepare a cluster's simulated M for sampling at texels of ``mm_per_texel`` mm.
 
     Texels wider than an element would alias: M is prefiltered (Gaussian, σ = 0.4 texel);
+    with ``sharp`` the grids of :func:`front_fields` are added, for :func:`sample_patch` to
+    draw the border at the front (:func:`front_transfer`);
     the last 15 % of the patch radius fades to M_d so a grid edge never shows as a cut;
     visible lesions are the connected regions of the field (merged seeds form one, every
     element takes the label of the nearest region so fringe texels get an id too).
@@ -255,7 +338,11 @@ def patch_field(cl: Cluster, M: np.ndarray, M_d: float, mm_per_texel: float) -> 
     # equal-area diameter (mm) of each region, core.model.growth's threshold (M_d ± 10 %)
     area = np.bincount(labels[np.abs(dev) > THRESHOLD * M_d], minlength=int(labels.max()) + 1)
     region_mm = 2.0 * np.sqrt(area / math.pi) * cl.spec.mm_per_element
-    return PatchField(dev, labels, region_mm, clipped, float(mm_per_texel))
+    if not sharp:
+        return PatchField(dev, labels, region_mm, clipped, float(mm_per_texel))
+    plateau, front, slope, depth = front_fields(dev, labels)
+    return PatchField(dev, labels, region_mm, clipped, float(mm_per_texel), plateau, front, slope,
+                      depth)
 
 
 @dataclass
@@ -277,7 +364,8 @@ class ClusterTexels:
 def sample_patch(geo: SurfaceGeometry, cl: Cluster, field: PatchField, tex: PatchTexels,
                  M_d: float, vertex_exclusion: np.ndarray | None = None) -> ClusterTexels:
     """M at the patch texels (bilinear, thesis §5.2), healthy texels dropped (below 0.1 %
-    of M_d the texel stays exactly M_d)."""
+    of M_d the texel stays exactly M_d). With the front grids of a sharp :class:`PatchField`
+    the border is drawn at the front, anti-aliased over one texel (:func:`front_transfer`)."""
     from ..render.scale import sample_bilinear
 
     if tex.flat.size == 0:
@@ -289,6 +377,13 @@ def sample_patch(geo: SurfaceGeometry, cl: Cluster, field: PatchField, tex: Patc
     rows = c - uv[:, 1] * e
     cols = c + uv[:, 0] * e
     val = sample_bilinear(field.dev, rows, cols, 0.0)
+    if field.front is not None:
+        a = np.abs(val)
+        P = sample_bilinear(field.plateau, rows, cols, 0.0)
+        fr = sample_bilinear(field.front, rows, cols, 0.0)
+        g = sample_bilinear(field.front_slope, rows, cols, 0.0) * (tex.mm_per_texel * e)
+        dp = sample_bilinear(field.front_depth, rows, cols, 0.0)
+        val = (np.where(val < 0, -1.0, 1.0) * front_transfer(a, P, fr, g, dp)).astype(np.float32)
     lesion = np.abs(val) > 1e-3 * M_d
     rr_i = np.clip(np.rint(rows[lesion]).astype(np.int64), 0, n - 1)
     cc_i = np.clip(np.rint(cols[lesion]).astype(np.int64), 0, n - 1)

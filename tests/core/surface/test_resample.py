@@ -71,3 +71,40 @@ def test_where_patches_overlap_the_stronger_deviation_wins():
     np.testing.assert_array_equal(flat, [5, 7, 9, 11])
     np.testing.assert_array_equal(mval, [100.0, 90.0, 20.0, 61.0])
     np.testing.assert_array_equal(ids, [1, 2, 2, 2])
+
+
+def test_the_border_is_drawn_at_the_front_one_texel_wide_and_the_inside_kept():
+    # a lesion whose M rises over ~5 elements (halo and accumulation ramp, σ = 2 elements)
+    from scipy import ndimage as ndi
+    from core.surface.resample import FRONT_FILL, FRONT_LEVEL, FRONT_REACH, front_fields, front_transfer
+    from core.validation.appearance import edge_ramp
+    y, x = np.mgrid[:120, :120] - 59.5
+    r = np.hypot(y, x)
+    shade = 1.0 + 0.25 * np.sin(x / 4.0)                       # variegated inside
+    dev = ndi.gaussian_filter((r < 30).astype(float), 2.0) * 600.0 * shade
+    labels = (dev > 1.2).astype(int)
+    P, front, slope, depth = front_fields(dev.astype(np.float32), labels)
+    out = front_transfer(np.abs(dev), P, front, slope, depth)          # texels = elements
+    assert edge_ramp(dev) > 4.5
+    assert edge_ramp(out) < 1.6                                  # one texel, anti-aliased
+    inside = depth >= 1.5 * FRONT_REACH
+    np.testing.assert_allclose(out[inside], dev[inside], rtol=1e-6)   # M as simulated deeper in
+    assert (out[r > 36] == 0).all()                              # no halo
+    # the outline is the level set at FRONT_LEVEL of the local plateau
+    ref = (front >= FRONT_LEVEL).sum()
+    assert (out > 0.5 * FRONT_FILL * P).sum() == pytest.approx(ref, rel=0.03)
+
+
+def test_a_sharp_patch_field_gives_texels_no_halo():
+    mesh = grid_plane(10, two_islands=False)
+    cl, M = _one_cluster(mesh, (0.0, 0.0, 0.0), d=20.0)
+    from scipy import ndimage as ndi
+    soft = 60.0 + ndi.gaussian_filter(M - 60.0, 4.0)
+    geo = SurfaceGeometry.build(mesh, (256, 256))
+    t = patch_texels(geo, cl, 0.3)
+    from core.surface.resample import sample_patch
+    sharp = sample_patch(geo, cl, patch_field(cl, soft, 60.0, 0.05), t, 60.0)
+    plain = sample_patch(geo, cl, patch_field(cl, soft, 60.0, 0.05, sharp=False), t, 60.0)
+    assert 0 < sharp.flat.size < plain.flat.size                 # the halo's texels are healthy
+    big = plain.mval - 60.0 > 0.9 * (plain.mval.max() - 60.0)
+    assert np.isin(plain.flat[big], sharp.flat).all()            # the core stays lesion
