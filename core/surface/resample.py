@@ -25,7 +25,8 @@ from .clusters import Cluster, patch_coords
 from .texels import MeshArrays, TexelSamples, interpolate_corners, rasterize, vertex_normals
 
 __all__ = ["SurfaceIndex", "SurfaceGeometry", "PatchTexels", "PatchField", "ClusterTexels",
-           "FRONT_LEVEL", "FRONT_FILL", "FRONT_REACH", "FRONT_FLOOR", "front_fields", "front_transfer",
+           "FRONT_LEVEL", "FRONT_FILL", "FRONT_RAMP", "FRONT_REACH", "FRONT_FLOOR", "lesion_regions",
+           "front_fields", "front_mask", "front_transfer",
            "patch_texels", "patch_field", "sample_patch", "resample_cluster", "merge_clusters",
            "texel_exclusion"]
 
@@ -205,12 +206,16 @@ def patch_texels(geo: SurfaceGeometry, cl: Cluster, normal_agreement: float,
 #: The lesion's border drawn at this fraction of the local plateau of |M − M_d| (thesis
 #: §4.5.1 segments at "higher than a specified threshold"; about half of M's excursion is
 #: where the melanocyte front F is, below it the melanosome halo of D_m; docs/model.md,
-#: "Sharp border").
+#: "Sharp border"). The lesion's size is measured there too (:func:`front_mask`), so the
+#: drawn lesion is the size asked for (:class:`core.surface.simulate.SizeStop`).
 FRONT_LEVEL = 0.4
-#: Just inside the front the lesion's M is at least this fraction of the local plateau (the
-#: accumulation ramp behind the front is folded into the step; the floor fades out between
-#: 0.5 and 1.5 FRONT_REACH elements inside, so the variegation deeper in is M's own).
+#: Just inside the front the drawn |M − M_d| is at least this fraction of the local plateau:
+#: the accumulation ramp of M right behind the front is folded into the step ...
 FRONT_FILL = 0.9
+#: ... over this many elements inside the front, or one texel where a texel is wider (the
+#: floor fades out linearly there, so deeper in M is the simulation's own, variegation and
+#: all).
+FRONT_RAMP = 1.0
 #: Radius in elements of the local plateau (maximum filter): the width of M's ramp across
 #: the front (halo ≈ 1.4 elements outside, accumulation ≈ 1–2 inside).
 FRONT_REACH = 4
@@ -227,8 +232,9 @@ class PatchField:
     ----------
     dev : (n, n) float32, M − M_d.
     labels : (n, n) int, region label of every element (nearest region; 0 only without any).
-    region_mm : (labels.max() + 1,) equal-area diameter in mm of each region, at
-        :data:`core.model.growth.THRESHOLD`.
+    region_mm : (labels.max() + 1,) equal-area diameter in mm of each region's drawn lesion
+        (:func:`front_mask`; at :data:`core.model.growth.THRESHOLD` alone without the
+        front grids).
     clipped : bool, the lesion reached the patch rim (faded there).
     mm_per_texel : float, median texel size the grid was prefiltered for.
     plateau : (n, n) float32 or None, local plateau of |dev| (:data:`FRONT_REACH`), for the
@@ -249,6 +255,25 @@ class PatchField:
     front_depth: np.ndarray | None = None
 
 
+def lesion_regions(dev: np.ndarray, M_d: float) -> np.ndarray:
+    """(n, n) int region label of every element of a grid's deviation ``dev`` = M − M_d.
+
+    Regions are the connected parts of |dev| > 2 % of M_d (8-connected: seeds that merged
+    form one, thesis §4.4); every element takes the label of the nearest region, so fringe
+    texels get an id too (0 only when nothing deviates).
+    """
+    from scipy import ndimage
+
+    a = np.abs(dev)
+    labels, n_lab = ndimage.label(a > 0.02 * M_d, structure=np.ones((3, 3), bool))
+    if n_lab == 0:
+        labels = (a > 1e-3 * M_d).astype(np.int32)
+    if labels.any():
+        _, (ri, ci) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
+        labels = labels[ri, ci]
+    return labels
+
+
 def front_fields(dev: np.ndarray, labels: np.ndarray, reach: int = FRONT_REACH,
                  floor: float = FRONT_FLOOR, level: float = FRONT_LEVEL
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -256,8 +281,10 @@ def front_fields(dev: np.ndarray, labels: np.ndarray, reach: int = FRONT_REACH,
 
     plateau: maximum of |dev| within ``reach`` elements (a disk), at least
     ``floor`` × the peak of the element's region (``labels``); front = |dev| / plateau in
-    [0, 1]; its gradient magnitude per element (central differences); depth: distance in
-    elements inside the front (front ≥ ``level``), 0 outside.
+    [0, 1], and 1 on elements below ``level`` that the front encloses (a lighter spot
+    inside is lesion); its gradient magnitude per element (central differences); depth:
+    distance in elements inside the front (front ≥ ``level``; 1 on its first elements), 0
+    outside.
     """
     from scipy import ndimage
 
@@ -271,14 +298,35 @@ def front_fields(dev: np.ndarray, labels: np.ndarray, reach: int = FRONT_REACH,
         P = np.maximum(P, np.float32(floor) * np.asarray(peak, np.float32)[labels])
     P = np.maximum(P, a)
     front = np.where(P > 0, a / np.where(P > 0, P, 1.0), 0.0).astype(np.float32)
+    # elements the front encloses are lesion however light (slow-growing G_f elements not
+    # yet filled: variegation inside, not holes of healthy skin)
+    inside = ndimage.binary_fill_holes(front >= level)
+    front[inside & (front < level)] = 1.0
     gy, gx = np.gradient(front)
-    depth = ndimage.distance_transform_edt(front >= level).astype(np.float32)
+    depth = ndimage.distance_transform_edt(inside).astype(np.float32)
     return P.astype(np.float32), front, np.hypot(gy, gx).astype(np.float32), depth
+
+
+def front_mask(dev: np.ndarray, M_d: float, labels: np.ndarray | None = None,
+               level: float = FRONT_LEVEL) -> np.ndarray:
+    """The drawn lesion of a grid: inside the melanocyte front and beyond M_d ± 10 %.
+
+    ``dev`` = M − M_d; elements whose |dev| reaches ``level`` × its local plateau
+    (:func:`front_fields`: where the F front is, thesis §4.5.1, Fig. 4.5) and exceeds
+    :data:`core.model.growth.THRESHOLD` × M_d (so healthy skin's rounding and a faint
+    halo are never lesion). :func:`front_transfer` draws the border on this outline, and
+    the lesion's size (:class:`core.surface.simulate.SizeStop`, :attr:`PatchField.region_mm`)
+    is measured on it: the visible lesion is the size asked for.
+    """
+    dev = np.asarray(dev, np.float32)
+    labels = lesion_regions(dev, M_d) if labels is None else labels
+    _, front, _, _ = front_fields(dev, labels, level=level)
+    return (front >= level) & (np.abs(dev) > THRESHOLD * M_d)
 
 
 def front_transfer(a: np.ndarray, plateau: np.ndarray, front: np.ndarray, slope_px: np.ndarray,
                    depth: np.ndarray, level: float = FRONT_LEVEL, fill: float = FRONT_FILL,
-                   reach: float = FRONT_REACH) -> np.ndarray:
+                   ramp: float = FRONT_RAMP) -> np.ndarray:
     """|M − M_d| drawn with a sharp border: the colour follows the melanocyte front.
 
     The simulated M rises over ~3 elements across the border (melanosome diffusion D_m makes
@@ -288,17 +336,17 @@ def front_transfer(a: np.ndarray, plateau: np.ndarray, front: np.ndarray, slope_
     Fig. 4.5: the lesion is what lies above a threshold). Outside it the value is 0; across
     it it steps over one texel (``slope_px``: |∇ front| per texel; a linear ramp of one texel
     is the box-filtered, anti-aliased step) to at least ``fill`` × the plateau, a floor that
-    fades out over ``reach`` elements of ``depth`` inside the front (the ramp behind the
-    front is folded into the step; deeper inside M is as simulated, variegation and all).
-    The outline is the level set of the bilinear M, so it keeps the element-by-element
-    irregularity of the front.
+    fades out over ``ramp`` elements of ``depth`` inside the front (:func:`sample_patch`: one
+    element or one texel, the wider; the accumulation ramp right behind the front is folded
+    into the step; deeper inside M is as simulated, variegation and all). The outline is the level set of the bilinear M, so it keeps the
+    element-by-element irregularity of the front.
 
     Parameters: per texel, ``a`` = |M − M_d|, and ``plateau``, ``front`` (a / plateau),
     ``slope_px`` and ``depth`` sampled from :func:`front_fields`' grids. Returns the new
     |M − M_d|.
     """
     s = np.clip(0.5 + (front - level) / np.maximum(slope_px, 1e-6), 0.0, 1.0)
-    w = np.clip(1.5 - depth / float(reach), 0.0, 1.0)
+    w = np.clip(1.0 - (depth - 1.0) / np.maximum(ramp, 1e-6), 0.0, 1.0) if fill > 0 else 0.0
     return (s * (a + w * np.maximum(fill * plateau - a, 0.0))).astype(np.float32)
 
 
@@ -310,10 +358,8 @@ def patch_field(cl: Cluster, M: np.ndarray, M_d: float, mm_per_texel: float,
     with ``sharp`` the grids of :func:`front_fields` are added, for :func:`sample_patch` to
     draw the border at the front (:func:`front_transfer`);
     the last 15 % of the patch radius fades to M_d so a grid edge never shows as a cut;
-    visible lesions are the connected regions of the field (merged seeds form one, every
-    element takes the label of the nearest region so fringe texels get an id too).
+    visible lesions are the connected regions of the field (:func:`lesion_regions`).
     """
-    from scipy import ndimage
     from scipy.ndimage import gaussian_filter
 
     e = 1.0 / cl.spec.mm_per_element
@@ -329,20 +375,18 @@ def patch_field(cl: Cluster, M: np.ndarray, M_d: float, mm_per_texel: float,
     peak = float(np.abs(dev).max())
     clipped = bool(peak > 0 and np.abs(dev[ring]).max() > 0.05 * peak)
     dev *= np.clip((1.0 - rr) / 0.15, 0.0, 1.0).astype(np.float32)
-    labels, n_lab = ndimage.label(np.abs(dev) > 0.02 * M_d, structure=np.ones((3, 3), bool))
-    if n_lab == 0:
-        labels = (np.abs(dev) > 1e-3 * M_d).astype(np.int32)
-    if labels.any():
-        _, (ri, ci) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
-        labels = labels[ri, ci]
-    # equal-area diameter (mm) of each region, core.model.growth's threshold (M_d ± 10 %)
-    area = np.bincount(labels[np.abs(dev) > THRESHOLD * M_d], minlength=int(labels.max()) + 1)
+    labels = lesion_regions(dev, M_d)
+    lesion = np.abs(dev) > THRESHOLD * M_d            # core.model.growth's threshold (M_d ± 10 %)
+    fronts = None
+    if sharp:
+        fronts = front_fields(dev, labels)
+        lesion &= fronts[1] >= FRONT_LEVEL            # the drawn lesion (front_mask)
+    # equal-area diameter (mm) of each region's drawn lesion
+    area = np.bincount(labels[lesion], minlength=int(labels.max()) + 1)
     region_mm = 2.0 * np.sqrt(area / math.pi) * cl.spec.mm_per_element
-    if not sharp:
+    if fronts is None:
         return PatchField(dev, labels, region_mm, clipped, float(mm_per_texel))
-    plateau, front, slope, depth = front_fields(dev, labels)
-    return PatchField(dev, labels, region_mm, clipped, float(mm_per_texel), plateau, front, slope,
-                      depth)
+    return PatchField(dev, labels, region_mm, clipped, float(mm_per_texel), *fronts)
 
 
 @dataclass
@@ -381,9 +425,11 @@ def sample_patch(geo: SurfaceGeometry, cl: Cluster, field: PatchField, tex: Patc
         a = np.abs(val)
         P = sample_bilinear(field.plateau, rows, cols, 0.0)
         fr = sample_bilinear(field.front, rows, cols, 0.0)
-        g = sample_bilinear(field.front_slope, rows, cols, 0.0) * (tex.mm_per_texel * e)
+        px = tex.mm_per_texel * e                       # elements per texel
+        g = sample_bilinear(field.front_slope, rows, cols, 0.0) * px
         dp = sample_bilinear(field.front_depth, rows, cols, 0.0)
-        val = (np.where(val < 0, -1.0, 1.0) * front_transfer(a, P, fr, g, dp)).astype(np.float32)
+        val = (np.where(val < 0, -1.0, 1.0)
+               * front_transfer(a, P, fr, g, dp, ramp=np.maximum(FRONT_RAMP, px))).astype(np.float32)
     lesion = np.abs(val) > 1e-3 * M_d
     rr_i = np.clip(np.rint(rows[lesion]).astype(np.int64), 0, n - 1)
     cc_i = np.clip(np.rint(cols[lesion]).astype(np.int64), 0, n - 1)

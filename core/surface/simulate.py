@@ -125,11 +125,16 @@ class SizeStop:
 
     The growth calibration (:func:`core.model.growth.steps_for_diameter`) is measured for the
     preset's own random fields; a changed irregularity or colour variation grows slower or
-    faster. A lesion whose equal-area diameter and whose extent are both under 90 % / 95 %
-    of the asked diameter runs on (the same simulation continued) by the front-speed
-    estimate ``steps·(D/d − 1)``, at most doubling per round (:meth:`extra_steps`); one that
+    faster. A lesion whose equal-area diameter is under 90 % of the asked diameter, and whose
+    extent through the seed is under 125 % of it (the drawn front's lobes reach 1.1–1.3× its
+    equal-area diameter: an elongated lesion is not grown on by its width), runs on (the
+    same simulation continued) by the front-speed estimate ``steps·(D/d − 1)``, at most
+    doubling per round (:meth:`extra_steps`); one that
     grew faster stops at the earliest snapshot at 97 % of its size (:meth:`pick`). Lesion
-    size is measured on :func:`core.model.growth.lesion_mask` (M beyond M_d ± 10 %).
+    size is measured on the lesion as drawn (:func:`core.surface.resample.front_mask`: M
+    beyond M_d ± 10 %, :func:`core.model.growth.lesion_mask`, and inside the melanocyte
+    front), so the visible lesion has the asked diameter: the calibration measures at
+    M_d ± 10 %, outside the front's halo, so a lesion usually runs on once.
 
     Attributes
     ----------
@@ -161,10 +166,13 @@ class SizeStop:
         return max(1, int(steps) // self.snapshots_per_run)
 
     def size_mm(self, M: np.ndarray) -> tuple[float, float]:
-        """(equal-area diameter, largest extent through the seed) in mm of the lesion in M."""
+        """(equal-area diameter, largest extent through the seed) in mm of the lesion in M
+        as drawn (inside the front, :func:`core.surface.resample.front_mask`)."""
         from ..model.growth import lesion_mask
+        from .resample import front_mask
 
-        lesion = lesion_mask(M, self.kind, self.M_d)
+        M = np.asarray(M, dtype=np.float32)
+        lesion = lesion_mask(M, self.kind, self.M_d) & front_mask(M - np.float32(self.M_d), self.M_d)
         n = np.count_nonzero(lesion)
         if n == 0:
             return 0.0, 0.0
@@ -177,7 +185,7 @@ class SizeStop:
     def extra_steps(self, M: np.ndarray, steps: int) -> int:
         """Steps to run on when the lesion came out clearly smaller than asked (else 0)."""
         d, extent = self.size_mm(M)
-        if d <= 0 or d >= 0.9 * self.target_mm or extent >= 0.95 * self.target_mm:
+        if d <= 0 or d >= 0.9 * self.target_mm or extent >= 1.25 * self.target_mm:
             return 0
         return int(round(steps * min(1.0, self.target_mm / d - 1.0)))
 

@@ -10,6 +10,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from core.surface.pipeline import Cancelled, LesionJob, LesionSettings, texture_lesions
+from core.surface.resample import FRONT_FLOOR, FRONT_LEVEL
 from core.surface.texels import MeshArrays, build_texel_map
 from core.surface.placement import sun_exposure
 from tests.core.surface.meshes import DiskSimulator, cylinder, flat_base, grid_plane, makehuman_body
@@ -99,12 +100,17 @@ def test_lesions_continue_across_the_sample_body_uv_seams():
     tm = build_texel_map(body, (2048, 2048))
     lesion = (res.lesion_id > 0) & tm.covered
     pts, isl, dens = tm.points_mm[lesion], tm.island[lesion], res.density[lesion]
-    pairs = np.array(sorted(cKDTree(pts).query_pairs(0.3)))
+    # texel pairs within 0.4 mm, more than 1.2 mm inside the drawn border: the cones are
+    # drawn to their front (core.surface.resample), a smaller disk than their +0.1 % rim, with
+    # a step and a fill floor over the texel (0.8 mm here) inside it, where M is not the cone's
+    inner = cKDTree(tm.points_mm[tm.covered & (res.lesion_id == 0)]).query(pts)[0] > 1.2
+    pairs = np.array(sorted(cKDTree(pts).query_pairs(0.4)))
+    pairs = pairs[inner[pairs[:, 0]] & inner[pairs[:, 1]]]
     cross = pairs[isl[pairs[:, 0]] != isl[pairs[:, 1]]]        # same skin, different islands
     assert len(cross) >= 10
     assert dens[cross].max() > 200                               # seams inside lesions, not at rims
     slope = 600.0 / 10.0                                         # steepest cone: M per mm
-    assert np.abs(dens[cross[:, 0]] - dens[cross[:, 1]]).max() <= slope * 0.3 + 1.0
+    assert np.abs(dens[cross[:, 0]] - dens[cross[:, 1]]).max() <= slope * 0.4 + 1.0
 
 
 def test_lesion_on_a_thin_curved_part_stays_on_its_side():
@@ -349,13 +355,16 @@ def test_irregularity_roughens_the_border():
 
 def test_colour_variation_varies_the_shade_inside_a_lesion():
     mesh = grid_plane(10, two_islands=False)
-    kw = dict(d=(15.0, 15.0), padding=0, seed=2)
     spread = []
     for cv in (0.0, 1.0):
-        res = _model(mesh, 512, _points((0.0, 0.0, 0.0), colour_variation=cv, **kw))
-        inner = ndimage.binary_erosion(res.density > 66, iterations=6)   # away from the border
-        assert inner.sum() > 300
-        spread.append(res.rgb[..., 0][inner].std())
+        s = 0.0
+        for seed in (1, 2, 3):            # one lesion's ratio is noisy (1.03–1.20 over seeds 1–4)
+            res = _model(mesh, 512, _points((0.0, 0.0, 0.0), colour_variation=cv, d=(15.0, 15.0),
+                                            padding=0, seed=seed))
+            inner = ndimage.binary_erosion(res.density > 66, iterations=6)   # away from the border
+            assert inner.sum() > 300
+            s += res.rgb[..., 0][inner].std()
+        spread.append(s)
     # lentigo is variegated even with a constant G_f (its L_f field, core/model/presets/
     # lentigo.json), so the G_f spread adds to a shade variation that is already there
     assert spread[1] > 1.15 * spread[0]
@@ -531,10 +540,11 @@ def test_a_spot_next_to_the_nails_or_lips_fades_to_nothing_over_them(monkeypatch
     near = np.linalg.norm(tm.points_mm - np.asarray(seed_point), axis=2) < 12.0
     region = full & near
     landmark = _landmark_texels(tm, which)
-    # without the exclusion the spot reaches well into the lips / the nail
+    # without the exclusion the spot reaches well into the lips / the nail (the stand-in's
+    # disk is drawn to its front, 0.2 mm short of its +0.1 % rim: 14 texels on the fingertip)
     for sel in (region, landmark):
-        assert np.count_nonzero(off.density[sel] > 100.0) > 15
-        assert np.count_nonzero(np.any(off.rgb[sel] != base[sel], axis=1)) > 15
+        assert np.count_nonzero(off.density[sel] > 100.0) > 10
+        assert np.count_nonzero(np.any(off.rgb[sel] != base[sel], axis=1)) > 10
     # with it: where lips_and_nails is 1, no colour change, healthy M and no lesion id
     np.testing.assert_array_equal(on.rgb[region], base[region])
     assert (on.density[region] == np.float32(60.0)).all()
@@ -604,10 +614,21 @@ def test_a_lesion_across_two_targets_continues_in_both():
     assert (left.name, right.name) == ("left", "right")
     tl, tr = (_target_texels(mesh, t) for t in targets)
     assert set(np.unique(left.lesion_id)) == {0, 1, 2} and set(np.unique(right.lesion_id)) == {0, 1}
-    # the same skin on both sides of the border: same M (within a cone's slope over the
-    # texel distance) and the same lesion id
-    near_l = (left.lesion_id > 0) & tl.covered & (tl.points_mm[..., 0] > -1.0)
-    near_r = (right.lesion_id > 0) & tr.covered & (tr.points_mm[..., 0] < 1.0)
+    # a cone has no melanocyte front: it is drawn to where it falls to FRONT_LEVEL of its local
+    # plateau, here the floor of FRONT_FLOOR × its peak (core.surface.resample.front_fields),
+    # with a one-texel step there: r = 15 mm · (1 − 0.4 · 0.35) = 12.9 mm
+    r_drawn = 15.0 * (1.0 - FRONT_LEVEL * FRONT_FLOOR)
+    # the drawn border crosses the targets' border at the same skin points on both sides
+    yl = tl.points_mm[(left.lesion_id == 1) & tl.covered & (tl.points_mm[..., 0] > -0.5)][:, 1]
+    yr = tr.points_mm[(right.lesion_id == 1) & tr.covered & (tr.points_mm[..., 0] < 0.5)][:, 1]
+    assert abs(yl.max() - yr.max()) < 0.5 and abs(yl.min() - yr.min()) < 0.5
+    assert yl.max() - yl.min() > 2 * r_drawn - 1.0
+    # inside it, the same skin on both sides of the border: same M (within a cone's slope over
+    # the texel distance) and the same lesion id
+    in_l = np.hypot(tl.points_mm[..., 0], tl.points_mm[..., 1] - 5.0) < r_drawn - 1.0
+    in_r = np.hypot(tr.points_mm[..., 0], tr.points_mm[..., 1] - 5.0) < r_drawn - 1.0
+    near_l = (left.lesion_id > 0) & tl.covered & (tl.points_mm[..., 0] > -1.0) & in_l
+    near_r = (right.lesion_id > 0) & tr.covered & (tr.points_mm[..., 0] < 1.0) & in_r
     dist, j = cKDTree(tr.points_mm[near_r]).query(tl.points_mm[near_l])
     close = dist < 0.35                          # texel centres 0.30 mm apart across the border
     assert close.sum() > 50
@@ -616,11 +637,11 @@ def test_a_lesion_across_two_targets_continues_in_both():
     assert np.abs(dl - dr).max() <= slope * 0.35 + 1.0
     assert (left.lesion_id[near_l][close] == right.lesion_id[near_r][j[close]]).all()
     assert dl.max() > 60 + 0.8 * 600                             # the peak sits on the border
-    # together the two textures show two disks of 30 mm (cone above M_d + 1 %: r = 14.85 mm)
+    # together the two textures show the two cones' disks whole, once
     texel_mm2 = (50.0 / (0.9 * 256)) ** 2
     area = sum(np.count_nonzero((r.density > 66.0) & t.covered)
                for r, t in ((left, tl), (right, tr))) * texel_mm2
-    assert area == pytest.approx(2 * np.pi * 14.85 ** 2, rel=0.03)
+    assert area == pytest.approx(2 * np.pi * r_drawn ** 2, rel=0.03)
     # one M_max and one set of lesions for the run
     assert left.report["M_max"] == right.report["M_max"] and left.report["targets"] == 2
     assert left.report["lesions"] == 2 and right.report["lesions"] == 1
@@ -636,8 +657,13 @@ def test_targets_colour_the_border_alike_where_separate_runs_would_not():
     left, right = texture_lesions_targets(mesh, targets, st, simulator=DiskSimulator("cone"))
     assert right.density.max() < left.density.max() - 100              # its peak is on the left
     tl, tr = (_target_texels(mesh, t) for t in targets)
-    near_l = (left.lesion_id == 1) & tl.covered & (tl.points_mm[..., 0] > -1.0)
-    near_r = (right.lesion_id == 1) & tr.covered & (tr.points_mm[..., 0] < 1.0)
+    # away from the cone's drawn border (a one-texel step, 10 mm · (1 − 0.4 · 0.35) out; see
+    # test_a_lesion_across_two_targets_continues_in_both)
+    r_in = 10.0 * (1.0 - FRONT_LEVEL * FRONT_FLOOR) - 1.0
+    in_l = np.hypot(tl.points_mm[..., 0] + 3.0, tl.points_mm[..., 1] - 20.0) < r_in
+    in_r = np.hypot(tr.points_mm[..., 0] + 3.0, tr.points_mm[..., 1] - 20.0) < r_in
+    near_l = (left.lesion_id == 1) & tl.covered & (tl.points_mm[..., 0] > -1.0) & in_l
+    near_r = (right.lesion_id == 1) & tr.covered & (tr.points_mm[..., 0] < 1.0) & in_r
     dist, j = cKDTree(tr.points_mm[near_r]).query(tl.points_mm[near_l])
     close = dist < 0.35
     assert close.sum() > 10

@@ -76,7 +76,7 @@ def test_where_patches_overlap_the_stronger_deviation_wins():
 def test_the_border_is_drawn_at_the_front_one_texel_wide_and_the_inside_kept():
     # a lesion whose M rises over ~5 elements (halo and accumulation ramp, σ = 2 elements)
     from scipy import ndimage as ndi
-    from core.surface.resample import FRONT_FILL, FRONT_LEVEL, FRONT_REACH, front_fields, front_transfer
+    from core.surface.resample import FRONT_FILL, FRONT_LEVEL, FRONT_RAMP, front_fields, front_transfer
     from core.validation.appearance import edge_ramp
     y, x = np.mgrid[:120, :120] - 59.5
     r = np.hypot(y, x)
@@ -87,7 +87,7 @@ def test_the_border_is_drawn_at_the_front_one_texel_wide_and_the_inside_kept():
     out = front_transfer(np.abs(dev), P, front, slope, depth)          # texels = elements
     assert edge_ramp(dev) > 4.5
     assert edge_ramp(out) < 1.6                                  # one texel, anti-aliased
-    inside = depth >= 1.5 * FRONT_REACH
+    inside = depth >= 1.0 + FRONT_RAMP
     np.testing.assert_allclose(out[inside], dev[inside], rtol=1e-6)   # M as simulated deeper in
     assert (out[r > 36] == 0).all()                              # no halo
     # the outline is the level set at FRONT_LEVEL of the local plateau

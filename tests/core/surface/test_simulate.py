@@ -48,6 +48,23 @@ def test_size_is_the_equal_area_diameter_above_the_growth_threshold():
     assert hypo.size_mm(120.0 - _disk(121, 20))[0] == pytest.approx(4.0, rel=0.02)
 
 
+def test_size_is_measured_where_the_border_is_drawn_not_in_the_halo():
+    # a plateau of 500 over a disk of 20 elements with a melanosome halo outside it (falls
+    # by e every 3 elements): M_d + 10 % lies 13 elements out in the halo, the drawn border
+    # (core.surface.resample.front_mask) where M is 0.4 of the plateau, 2.75 elements out
+    from core.model.growth import lesion_mask
+    from core.surface.resample import FRONT_LEVEL
+    c = 60
+    r = np.hypot(*(np.mgrid[0:121, 0:121] - c))
+    M = (60.0 + 500.0 * np.where(r <= 20, 1.0, np.exp(-(r - 20) / 3.0))).astype(np.float32)
+    stop = SizeStop(4.0, (c, c), MM_PER_EL, "hyper", 60.0)
+    d, extent = stop.size_mm(M)
+    drawn = 2 * (20 + 3 * np.log(1 / FRONT_LEVEL)) * MM_PER_EL          # 4.55 mm
+    assert d == pytest.approx(drawn, rel=0.03) and extent == pytest.approx(drawn, rel=0.03)
+    halo = 2 * np.sqrt(lesion_mask(M, "hyper", 60.0).sum() / np.pi) * MM_PER_EL
+    assert halo > 6.5                                                   # the threshold's size
+
+
 def test_a_short_lesion_runs_on_and_one_at_size_stops():
     stop = SizeStop(8.0, (60.0, 60.0), MM_PER_EL, "hyper", 60.0)
     assert stop.extra_steps(_disk(121, 20), 300) == 300          # half the size: double, at most
