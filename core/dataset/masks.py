@@ -27,7 +27,8 @@ def visible_lesion_id(lesion_id: np.ndarray, base_rgb: np.ndarray, rgb: np.ndarr
     Parameters
     ----------
     lesion_id : (H, W) int, 0 = skin.
-    base_rgb, rgb : (H, W, ≥3) float in [0, 1], the texture before and after (``encoding``:
+    base_rgb, rgb : (H, W, ≥3) float in [0, 1] or uint8 8-bit codes
+        (:func:`core.io.codes.codes_to_float`), the texture before and after (``encoding``:
         "srgb" or "linear").
     delta_E : CIEDE2000 difference that counts as visible (default
         :data:`core.validation.metrics.VISIBLE_DELTA_E`, 1.5).
@@ -36,6 +37,7 @@ def visible_lesion_id(lesion_id: np.ndarray, base_rgb: np.ndarray, rgb: np.ndarr
     """
     import colour
 
+    from ..io.codes import codes_to_float
     from ..render.colour_models.cielab import rgb_to_lab
     from ..validation.metrics import VISIBLE_DELTA_E
 
@@ -47,8 +49,8 @@ def visible_lesion_id(lesion_id: np.ndarray, base_rgb: np.ndarray, rgb: np.ndarr
     out = np.zeros(ids.shape, np.int64)
     rows, cols = np.nonzero(ids > 0)
     if rows.size:
-        lab0 = rgb_to_lab(base[rows, cols].astype(np.float64), encoding)
-        lab1 = rgb_to_lab(after[rows, cols].astype(np.float64), encoding)
+        lab0 = rgb_to_lab(codes_to_float(base[rows, cols], np.float64), encoding)
+        lab1 = rgb_to_lab(codes_to_float(after[rows, cols], np.float64), encoding)
         dE = colour.delta_E(lab0, lab1, method="CIE 2000")
         vis = dE >= (VISIBLE_DELTA_E if delta_E is None else float(delta_E))
         out[rows[vis], cols[vis]] = ids[rows[vis], cols[vis]]

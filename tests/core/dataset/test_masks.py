@@ -62,3 +62,8 @@ def test_visible_lesion_id_keeps_the_ids_where_the_colour_changed_by_delta_e_1_5
     assert not vis[ids == 0].any()
     with pytest.raises(ValueError, match="same"):
         visible_lesion_id(ids[:5], base, after)
+    # a byte image's codes stand for float32(k) / 255 (core.io.codes)
+    codes = np.rint(base * 255).astype(np.uint8)
+    from core.io.codes import codes_to_float
+    np.testing.assert_array_equal(visible_lesion_id(ids, codes, after),
+                                  visible_lesion_id(ids, codes_to_float(codes), after))
