@@ -122,6 +122,67 @@ def _zip_block(raw: np.ndarray) -> bytes:
     return out if len(out) < n else raw.tobytes()
 
 
+def _held_tiles(channels: Mapping[str, np.ndarray], names: list[str], r: int, tx: int, dt,
+                ut) -> tuple[np.ndarray, np.ndarray] | None:
+    """For channels held as a constant plus tiles of :data:`TILE`² (``constant_tiles(r)`` and
+    ``fill``, as :class:`core.surface.tiles.TiledMap` with no background): the tile columns
+    of tile row ``r`` that no channel holds (constant) and each channel's constant bits;
+    None when some channel is a plain array."""
+    held = np.zeros(tx, bool)
+    fills = np.empty(len(names), ut)
+    for k, n in enumerate(names):
+        a = channels[n]
+        if getattr(a, "tile", None) != TILE or not hasattr(a, "constant_tiles"):
+            return None
+        free = a.constant_tiles(r)
+        if free is None:
+            return None
+        held |= ~free
+        fills[k] = np.ascontiguousarray(np.asarray(a.fill)[None], dtype=dt).view(ut)[0]
+    return held, fills
+
+
+def _strip_tiles(channels, names, y0: int, y1: int, w: int, tx: int, dt, ut):
+    """(constant per tile column, first bits per channel and column, column → block) of one
+    tile row read as whole strips; a block is (th, channels, tw) bytes: each line's
+    channels in file order."""
+    th, wf = y1 - y0, (w // TILE) * TILE
+    strips = [np.ascontiguousarray(np.asarray(channels[n][y0:y1]), dtype=dt).view(ut)
+              for n in names]
+    const = np.ones(tx, bool)
+    firsts = np.empty((len(names), tx), ut)
+    for k, s in enumerate(strips):
+        if wf:
+            full = s[:, :wf].reshape(th, wf // TILE, TILE)
+            const[:wf // TILE] &= (full == full[:1, :, :1]).all(axis=(0, 2))
+            firsts[k, :wf // TILE] = full[0, :, 0]
+        if wf < w:
+            const[-1] &= bool((s[:, wf:] == s[0, wf]).all())
+            firsts[k, -1] = s[0, wf]
+    blocks = {c: np.stack([s[:, c * TILE:(c + 1) * TILE] for s in strips], axis=1)
+              .view(np.uint8).reshape(-1) for c in range(tx) if not const[c]}
+    return const, firsts, blocks
+
+
+def _sparse_tiles(channels, names, y0: int, y1: int, w: int, known, dt, ut):
+    """:func:`_strip_tiles` reading only the tiles some channel holds (the others are each
+    channel's constant): the same constants, bits and blocks."""
+    held, fills = known
+    const = np.ones(held.size, bool)
+    firsts = np.repeat(fills[:, None], held.size, axis=1)
+    blocks = {}
+    for c in np.flatnonzero(held).tolist():
+        c0, c1 = c * TILE, min(w, (c + 1) * TILE)
+        tiles = [np.ascontiguousarray(np.asarray(channels[n][y0:y1, c0:c1]), dtype=dt).view(ut)
+                 for n in names]
+        firsts[:, c] = [t[0, 0] for t in tiles]
+        if all((t == t[0, 0]).all() for t in tiles):
+            continue
+        const[c] = False
+        blocks[c] = np.stack(tiles, axis=1).view(np.uint8).reshape(-1)
+    return const, firsts, blocks
+
+
 def _tiled_zip_pieces(channels: Mapping[str, np.ndarray], half: bool) -> list[bytes]:
     """The whole file, as pieces written one after the other (no copy of the tiles). Per
     tile: each line's channels in name order (OpenEXR sorts them).
@@ -142,24 +203,15 @@ def _tiled_zip_pieces(channels: Mapping[str, np.ndarray], half: bool) -> list[by
         for r in range(ty):
             y0, y1 = r * TILE, min(h, (r + 1) * TILE)
             th = y1 - y0
-            strips = [np.ascontiguousarray(np.asarray(channels[n][y0:y1]), dtype=dt).view(ut)
-                      for n in names]
-            const = np.ones(tx, bool)
-            firsts = np.empty((len(names), tx), ut)
-            for k, s in enumerate(strips):
-                if wf:
-                    full = s[:, :wf].reshape(th, wf // TILE, TILE)
-                    const[:wf // TILE] &= (full == full[:1, :, :1]).all(axis=(0, 2))
-                    firsts[k, :wf // TILE] = full[0, :, 0]
-                if wf < w:
-                    const[-1] &= bool((s[:, wf:] == s[0, wf]).all())
-                    firsts[k, -1] = s[0, wf]
+            known = _held_tiles(channels, names, r, tx, dt, ut)
+            if known is None:
+                const, firsts, blocks = _strip_tiles(channels, names, y0, y1, w, tx, dt, ut)
+            else:
+                const, firsts, blocks = _sparse_tiles(channels, names, y0, y1, w, known, dt, ut)
             todo = [c for c in range(tx) if not const[c]]
             payload: dict[int, bytes] = {}
             if todo:
-                # (th, channels, tw): each line's channels in file order
-                blocks = [np.stack([s[:, c * TILE:(c + 1) * TILE] for s in strips], axis=1)
-                          .view(np.uint8).reshape(-1) for c in todo]
+                blocks = [blocks[c] for c in todo]
                 if len(todo) >= _POOL_MIN_TILES:
                     payload = dict(zip(todo, pool.map(_zip_block, blocks)))
                 else:

@@ -18,6 +18,7 @@ import hashlib
 import os
 import struct
 import threading
+import weakref
 import zlib
 from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
@@ -351,8 +352,8 @@ def _adler32_combine(a1: int, a2: int, len2: int) -> int:
     return s1 | (s2 << 16)
 
 
-def _band_segment(filtered: np.ndarray, level: int) -> tuple[bytes, int]:
-    """(raw deflate of one band ending on a full flush, Adler-32 of the band).
+def _band_segment(filtered: np.ndarray, level: int) -> tuple[bytes, int, tuple]:
+    """(raw deflate of one band ending on a full flush, Adler-32 of the band, memo key).
 
     A full flush empties the compressor's dictionary, so bands are independent and their
     segments concatenate into one valid zlib stream (RFC 1951 §3.2.4, zlib's Z_FULL_FLUSH).
@@ -363,12 +364,9 @@ def _band_segment(filtered: np.ndarray, level: int) -> tuple[bytes, int]:
     global _segments_bytes
     data = memoryview(filtered.reshape(-1))
     key = (hashlib.sha1(data).digest(), data.nbytes, level)
-    with _segments_lock:
-        hit = _segments.get(key)
-        if hit is not None:
-            _segments.move_to_end(key)
-            hit[2] = _pass
-            return hit[0], hit[1]
+    hit = _memo_get(key)
+    if hit is not None:
+        return hit[0], hit[1], key
     c = zlib.compressobj(level, zlib.DEFLATED, -15)
     seg = (c.compress(data) + c.flush(zlib.Z_FULL_FLUSH), zlib.adler32(data))
     with _segments_lock:
@@ -377,11 +375,22 @@ def _band_segment(filtered: np.ndarray, level: int) -> tuple[bytes, int]:
             _segments_bytes += len(seg[0])
         while _segments_bytes > PNG_MEMO_BYTES and _segments:
             _segments_bytes -= len(_segments.popitem(last=False)[1][0])
-    return seg
+    return seg[0], seg[1], key
 
 
-def _png_band(rows, y0: int, h: int, level: int) -> tuple[bytes, int, int]:
-    """(segment, Adler-32, filtered size) of the band starting at row ``y0`` (Up filter)."""
+def _memo_get(key: tuple) -> tuple[bytes, int] | None:
+    """The memoised (segment, Adler-32) of ``key``, marked used by this pass; None if gone."""
+    with _segments_lock:
+        hit = _segments.get(key)
+        if hit is None:
+            return None
+        _segments.move_to_end(key)
+        hit[2] = _pass
+        return hit[0], hit[1]
+
+
+def _png_band_keyed(rows, y0: int, h: int, level: int) -> tuple[bytes, int, int, tuple]:
+    """:func:`_png_band` and the band's memo key."""
     y1 = min(h, y0 + PNG_BAND_ROWS)
     r = rows(max(0, y0 - 1), y1)
     body = np.empty((y1 - y0, r.shape[1] + 1), np.uint8)
@@ -391,11 +400,17 @@ def _png_band(rows, y0: int, h: int, level: int) -> tuple[bytes, int, int]:
         body[1:, 1:] -= r[:-1]   # the row above row 0 counts as zeros
     else:
         np.subtract(r[1:], r[:-1], out=body[:, 1:])   # wraps modulo 256 as PNG requires
-    seg, adler = _band_segment(body, level)
-    return seg, adler, body.size
+    seg, adler, key = _band_segment(body, level)
+    return seg, adler, body.size, key
 
 
-def _png_pieces(h: int, w: int, n: int, depth: int, rows, level: int) -> list[bytes]:
+def _png_band(rows, y0: int, h: int, level: int) -> tuple[bytes, int, int]:
+    """(segment, Adler-32, filtered size) of the band starting at row ``y0`` (Up filter)."""
+    return _png_band_keyed(rows, y0, h, level)[:3]
+
+
+def _png_pieces(h: int, w: int, n: int, depth: int, rows, level: int,
+                known: dict | None = None) -> list[bytes]:
     """A whole PNG, as the pieces that make its bytes when joined (written one after the
     other, so no copy of the compressed stream is made), whose scanlines ``rows(y0, y1)``
     gives as (y1 - y0, W·n·depth/8) uint8.
@@ -403,10 +418,18 @@ def _png_pieces(h: int, w: int, n: int, depth: int, rows, level: int) -> list[by
     Every scanline uses the Up filter (good on smooth skin at a fast zlib level). Bands of
     :data:`PNG_BAND_ROWS` rows are filtered and compressed in parallel threads (NumPy and
     zlib release the GIL); a band reads one row above it for its first row's filter.
+    ``known``: band start → (memo key, Adler-32, filtered size) of bands whose filtered
+    bytes are known to be those of a band already compressed (:func:`write_texture`): their
+    segment is taken from the memo without reading the rows, while it is there.
     """
     ctype = {1: 0, 2: 4, 3: 2, 4: 6}[n]
 
     def band(y0: int) -> tuple[bytes, int, int]:
+        k = known.get(y0) if known else None
+        if k is not None and k[0][2] == level:
+            hit = _memo_get(k[0])
+            if hit is not None:
+                return hit[0], k[1], k[2]
         return _png_band(rows, y0, h, level)
 
     starts = range(0, h, PNG_BAND_ROWS)
@@ -509,14 +532,51 @@ def remember_texture_rows(rgb: np.ndarray, fmt: str, alpha: bool = False,
     bits = 16 if fmt == "PNG16" else 8
     h = rgb.shape[0]
     rows = _texture_rows(rgb, bits, n)
+    keys = {}
     _begin_pass()
     try:
         for y0 in range(0, h, PNG_BAND_ROWS):
             if stop is not None and stop.is_set():
                 return
-            _png_band(rows, y0, h, 1)
+            seg, adler, size, key = _png_band_keyed(rows, y0, h, 1)
+            keys[y0] = (key, adler, size)
     finally:
         _end_pass()
+        _remember_bands(rgb, bits, n, keys)
+
+
+#: the bands of the last texture remembered: (weak reference to it, its shape and dtype,
+#: bits, channels, band start → (memo key, Adler-32, filtered size))
+_remembered: tuple | None = None
+
+
+def _remember_bands(rgb: np.ndarray, bits: int, n: int, keys: dict) -> None:
+    global _remembered
+    try:
+        ref = weakref.ref(rgb)
+    except TypeError:                   # not weakly referable: nothing remembered
+        return
+    with _segments_lock:
+        _remembered = (ref, rgb.shape, rgb.dtype, bits, n, keys)
+
+
+def _background_bands(rgb, bits: int, n: int) -> dict | None:
+    """For a map held as a remembered base plus changed tiles (``background`` and
+    ``touched_rows``, as :class:`core.surface.tiles.TiledMap`): the remembered base's keys of
+    the bands whose rows, and the row above them, no tile touches — their filtered bytes
+    are the base's. None otherwise. The base must not have changed since it was remembered
+    (the pipeline never modifies its inputs)."""
+    bg, touched = getattr(rgb, "background", None), getattr(rgb, "touched_rows", None)
+    with _segments_lock:
+        rem = _remembered
+    if bg is None or touched is None or rem is None:
+        return None
+    ref, shape, dtype, rbits, rn, keys = rem
+    if ref() is not bg or bg.shape != shape or bg.dtype != dtype or (rbits, rn) != (bits, n):
+        return None
+    starts = np.fromiter(keys, np.int64, len(keys))
+    flags = touched(np.maximum(starts - 1, 0), np.minimum(starts + PNG_BAND_ROWS, rgb.shape[0]))
+    return {y0: k for (y0, k), t in zip(keys.items(), flags.tolist()) if not t}
 
 
 def write_texture(path: str | os.PathLike, rgb: np.ndarray, fmt: str, alpha: bool = False) -> None:
@@ -535,7 +595,8 @@ def write_texture(path: str | os.PathLike, rgb: np.ndarray, fmt: str, alpha: boo
         return
     bits = 16 if fmt == "PNG16" else 8
     try:
-        _write_pieces(path, _png_pieces(*rgb.shape[:2], n, bits, _texture_rows(rgb, bits, n), 1))
+        _write_pieces(path, _png_pieces(*rgb.shape[:2], n, bits, _texture_rows(rgb, bits, n), 1,
+                                        _background_bands(rgb, bits, n)))
     except OSError as exc:
         raise ImageIOError(f"cannot write {os.fspath(path)!r}: {exc}") from exc
 

@@ -142,10 +142,16 @@ class TiledMap(np.lib.mixins.NDArrayOperatorsMixin):
             else:
                 t[rows[idx] - r0, cols[idx] - c0, channels] = values[idx]
 
-    def touched_rows(self, y0: int, y1: int) -> bool:
-        """Whether any tile holds texels of rows ``y0:y1`` (else they are the background)."""
-        t0, t1 = y0 // self.tile, -(-y1 // self.tile)
-        return any(t0 <= k // self.ntx < t1 for k in self.tiles)
+    def touched_rows(self, y0, y1):
+        """Whether any tile holds texels of rows ``y0:y1`` (else they are the background);
+        ``y0``, ``y1`` ints (a bool) or int arrays of row ranges (a bool array)."""
+        held = np.zeros(self.nty + 1, np.int64)
+        held[np.unique(np.fromiter(self.tiles, np.int64, len(self.tiles)) // self.ntx) + 1] = 1
+        held = np.cumsum(held)            # held[t]: tile rows before t that hold a tile
+        t0 = np.clip(np.asarray(y0) // self.tile, 0, self.nty)
+        t1 = np.clip(-(-np.asarray(y1) // self.tile), 0, self.nty)
+        out = held[t1] > held[t0]
+        return bool(out) if out.ndim == 0 else out
 
     def constant_tiles(self, ty: int) -> np.ndarray | None:
         """(ntx,) bool of tile row ``ty``: True where the tile is the constant ``fill`` (no
@@ -153,8 +159,8 @@ class TiledMap(np.lib.mixins.NDArrayOperatorsMixin):
         if self.background is not None:
             return None
         out = np.ones(self.ntx, bool)
-        held = [k % self.ntx for k in self.tiles if k // self.ntx == ty]
-        out[held] = False
+        keys = np.fromiter(self.tiles, np.int64, len(self.tiles))
+        out[keys[keys // self.ntx == ty] % self.ntx] = False
         return out
 
     # ---------------------------------------------------------------- windows

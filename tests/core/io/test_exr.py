@@ -71,6 +71,31 @@ def test_constant_tiles_cost_almost_nothing(tmp_path):
     np.testing.assert_array_equal(read_exr(tmp_path / "flat.exr")["M"], m)
 
 
+@pytest.mark.parametrize("half", [False, True])
+def test_tiled_maps_write_the_same_file_as_their_dense_arrays(tmp_path, half):
+    """Channels held as tiles over a constant (the pipeline's density, id and mask maps) are
+    written from their held tiles only: the file is byte for byte the dense arrays' file,
+    held tiles that are constant, -0.0 in a held tile and partial edge tiles included."""
+    from core.surface.tiles import TiledMap
+
+    shape = (200, 130)                                   # 4 × 3 tiles, partial at both edges
+    M = TiledMap(shape, np.float32, fill=60.0)
+    M[10:20, 5:9] = np.arange(40, dtype=np.float32).reshape(10, 4)   # tile (0, 0)
+    M[150:200, 120:130] = 700.0                           # edge tile (2, 1), one value
+    M[130:140, 100:110] = -0.0                            # tile (2, 1) too, -0.0 bits
+    ids = TiledMap(shape, np.int32, fill=0)
+    ids[70:72, 64:128] = 3                                # tile (1, 1), another channel
+    ids[192:200, 0:64] = 0                                # held, equal to the fill
+    mask = TiledMap(shape, bool, fill=False)
+    mask[199:200, 129:130] = True                         # the last texel (edge tile (3, 2))
+    chans = {"M": M, "lesion_id": ids, "mask": mask}
+    write_exr(tmp_path / "tiled.exr", chans, half=half)
+    write_exr(tmp_path / "dense.exr", {k: np.asarray(v) for k, v in chans.items()}, half=half)
+    assert (tmp_path / "tiled.exr").read_bytes() == (tmp_path / "dense.exr").read_bytes()
+    back = read_exr(tmp_path / "tiled.exr")
+    assert back["mask"][199, 129] == 1.0 and back["lesion_id"][71, 100] == 3.0
+
+
 def test_other_compressions_still_round_trip(tmp_path):
     m = np.random.default_rng(2).uniform(0, 400, (33, 17)).astype(np.float32)
     for comp in ("PIZ", "NO"):

@@ -225,3 +225,30 @@ def test_remembered_base_rows_are_what_the_texture_write_reuses(tmp_path):
     images.remember_texture_rows(base, "PNG16", stop=stop)   # stopped: nothing done
     images.remember_texture_rows(base, "EXR")                # EXR: nothing to remember
     assert len(images._segments) == 0
+
+
+def test_tiled_colour_map_takes_the_remembered_base_bands(tmp_path, monkeypatch):
+    """A colour map held as the remembered base plus changed tiles (the pipeline's TiledMap)
+    reads and filters only the bands its tiles touch, and the row above them (Up filter);
+    the others come from the memo. Same bytes as the dense array written cold."""
+    from core.io import images
+    from core.surface.tiles import TiledMap
+
+    base = np.random.default_rng(7).uniform(0, 1, (200, 70, 3)).astype(np.float32)
+    out = TiledMap(base.shape, np.float32, background=base)
+    out[63:64, 5:6] = np.float32(0.1)      # tile row 0 (rows 0-63): its last row, read by band 64
+    out[199:200, 69:70] = np.float32(0.9)  # tile row 3 (rows 192-199): band 192
+    images._segments.clear()
+    images.write_texture(tmp_path / "cold.png", np.asarray(out), "PNG8")
+    images._segments.clear()
+    images.remember_texture_rows(base, "PNG8")
+    read = []
+    real = images._png_band
+    monkeypatch.setattr(images, "_png_band", lambda rows, y0, h, lv: read.append(y0) or real(rows, y0, h, lv))
+    images.write_texture(tmp_path / "warm.png", out, "PNG8")
+    assert sorted(read) == [0, 16, 32, 48, 64, 192]
+    assert (tmp_path / "warm.png").read_bytes() == (tmp_path / "cold.png").read_bytes()
+    read.clear()
+    images.write_texture(tmp_path / "other.png", TiledMap(base.shape, np.float32,
+                                                          background=base.copy()), "PNG8")
+    assert len(read) == 13                 # another base array: every band read (and hashed)
