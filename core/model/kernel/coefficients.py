@@ -182,16 +182,19 @@ class CoefficientFolder:
             forced &= mask
         return forced, events_step
 
-    def _own_terms(self, k: str, win: tuple[int, int, int, int]) -> tuple:
+    def _own_terms(self, k: str, win: tuple[int, int, int, int], probe: bool = False) -> tuple:
         """Own-population coefficients of W, F or B on the elements ``win`` = (r0, r1, c0, c1).
 
         (a, gl, Dd), unpadded: a = 1 − dt·decay + dt·G − cnt·Dd, gl = dt·G/L and the
         literal diffusion weight Dd = dt·D (thesis §4.3, the logistic growth
         X·G·(1 − X/L), the loss X·P and D∇²X folded, see docs/model.md). Every
         operation is elementwise, so a window gives the same bits as the whole grid.
+        ``probe``: a correlated term counts as an array of ones (only which results are
+        arrays is wanted, not their values: no correlated field is drawn).
         """
         r0, r1, c0, c1 = win
-        D, decay, G, L = (x.window(r0, r1, c0, c1) if isinstance(x, CorrelatedTerm)
+        D, decay, G, L = (np.ones((r1 - r0, c1 - c0), F32) if probe and isinstance(x, CorrelatedTerm)
+                          else x.window(r0, r1, c0, c1) if isinstance(x, CorrelatedTerm)
                           else x[r0:r1, c0:c1] if isinstance(x, np.ndarray) else x for x in self._own[k])
         dt, cnt = self.dt_sub, self._cnt
         if isinstance(cnt, np.ndarray):
@@ -213,7 +216,7 @@ class CoefficientFolder:
         is stepped (:meth:`ensure`): a correlated term (thesis §4.4) is
         drawn where lesions are, not over the whole grid (issue #3, cost follows lesions)."""
         H, W = self.shape
-        probe = self._own_terms(k, (0, 1, 0, 1))
+        probe = self._own_terms(k, (0, 1, 0, 1), probe=True)   # which are arrays, not values
         out = []
         for x, outside in zip(probe, (1.0, 0.0, 0.0)):
             # an array wherever _padded makes one: per-element values, or a mask (whose

@@ -295,6 +295,23 @@ def test_correlated_terms_are_drawn_only_where_lesions_are_and_give_dense_bits(m
     assert d.stats["coefficients_computed"] == 1.0
 
 
+def test_sparse_stepping_draws_correlated_fields_only_on_the_boxes(monkeypatch):
+    """Finding which coefficients are per-element arrays draws no correlated field: every
+    window of noise drawn is a stepped box's (at least a tile), none a 1-element probe."""
+    from core.model import fields
+
+    drawn = []
+    real = fields.CorrelatedNoise.window
+    monkeypatch.setattr(fields.CorrelatedNoise, "window",
+                        lambda self, r0, r1, c0, c1, chunk=None:
+                        drawn.append((r1 - r0, c1 - c0)) or real(self, r0, r1, c0, c1, chunk))
+    p = ModelParams().with_overrides({**QUIET, "G_f": {"kind": "uniform", "low": 0.05, "high": 0.2,
+                                                       "correlation": 3.0}})
+    r = run(p, (200, 200), 70, seed=1, seeds=[Seed("F", 100, 100, 0.001)], mode="sparse")
+    assert r.F.max() > 0.001 and drawn                # grew, on a box whose field was drawn
+    assert min(min(d) for d in drawn) >= 32
+
+
 def test_masked_islands_stay_apart_with_a_constant_D_and_per_element_growth():
     # F's coefficients are made box by box when one of its terms is per element (G_f here);
     # a constant D_f must still be 0 outside the mask, as in the whole-grid folding, or
