@@ -24,6 +24,8 @@ How sun exposure is judged (:func:`sun_exposure`) — for a standing human in Bl
 """
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -182,7 +184,31 @@ def _fingertips(p: np.ndarray, e: np.ndarray, arm: np.ndarray, proximal: np.ndar
     return ends, g
 
 
+#: the last few :func:`lips_and_nails` results, keyed by the mesh's bytes and the frame: a
+#: user trying seeds on one character re-reads the same mesh every click (≈ 0.09 s each)
+_EXCLUSION_MEMO: OrderedDict[tuple, np.ndarray] = OrderedDict()
+_EXCLUSION_MEMO_SIZE = 4
+
+
 def lips_and_nails(mesh: MeshArrays, up=(0.0, 0.0, 1.0), forward=(0.0, -1.0, 0.0)) -> np.ndarray:
+    """(V,) float32 in [0, 1]: 1 on the lips and on the nail-bearing fingertips, 0 elsewhere
+    (:func:`_lips_and_nails`). A pure function of the positions, triangles and frame, so a
+    mesh with the same bytes gets the remembered result (a new array each call)."""
+    p, t = np.ascontiguousarray(mesh.positions_mm), np.ascontiguousarray(mesh.triangles)
+    h = hashlib.sha1(p.view(np.uint8).reshape(-1))
+    h.update(t.view(np.uint8).reshape(-1))
+    key = (h.digest(), p.dtype.str, p.shape, t.dtype.str, t.shape,
+           tuple(np.asarray(up, float).tolist()), tuple(np.asarray(forward, float).tolist()))
+    hit = _EXCLUSION_MEMO.get(key)
+    if hit is None:
+        hit = _EXCLUSION_MEMO[key] = _lips_and_nails(mesh, up, forward)
+        while len(_EXCLUSION_MEMO) > _EXCLUSION_MEMO_SIZE:
+            _EXCLUSION_MEMO.popitem(last=False)
+    _EXCLUSION_MEMO.move_to_end(key)
+    return hit.copy()
+
+
+def _lips_and_nails(mesh: MeshArrays, up=(0.0, 0.0, 1.0), forward=(0.0, -1.0, 0.0)) -> np.ndarray:
     """(V,) float32 in [0, 1]: 1 on the lips and on the nail-bearing fingertips, 0 elsewhere.
 
     Solar lentigines grow on sun-exposed epidermis, not on the vermilion of the lips nor on

@@ -232,6 +232,28 @@ def test_lips_and_nails_scale_with_the_body_and_follow_up_and_forward(body):
     np.testing.assert_allclose(lips_and_nails(lying, up=(0, 1, 0), forward=(0, 0, 1)), ex, atol=1e-5)
 
 
+def test_lips_and_nails_of_a_mesh_read_again_is_remembered_by_its_bytes(body, monkeypatch):
+    """A user trying seeds re-reads the same character every click: new arrays with the same
+    bytes get the remembered exclusion (not recomputed), as a new array; a moved vertex or
+    another frame is computed afresh."""
+    from core.surface import placement
+
+    first = placement.lips_and_nails(body)
+    again = MeshArrays(body.positions_mm.copy(), body.triangles.copy(), body.tri_uvs)
+    calls = []
+    real = placement._lips_and_nails
+    monkeypatch.setattr(placement, "_lips_and_nails", lambda *a: calls.append(1) or real(*a))
+    second = placement.lips_and_nails(again)
+    assert not calls and second is not first and np.array_equal(second, first)
+    second[:] = 0.5                                       # the caller's copy only
+    assert np.array_equal(placement.lips_and_nails(again), first) and not calls
+    moved = again.positions_mm.copy()
+    moved[0] += 1e-3
+    placement.lips_and_nails(MeshArrays(moved, body.triangles, body.tri_uvs))
+    placement.lips_and_nails(again, forward=(0.0, 1.0, 0.0))
+    assert len(calls) == 2
+
+
 def test_placement_rules_are_a_registry_and_a_new_rule_is_one_entry(monkeypatch):
     from core.surface.pipeline import place
     from core.surface.placement import PLACEMENT_METHODS, PlacedSites, place_sites, sites_from_points
