@@ -26,6 +26,7 @@ __all__ = ["CoefficientFolder", "LAZY_TERMS"]
 LAZY_TERMS = ("G_f", "L_f", "D_f", "G_b", "L_b", "D_b")
 _FILL = 32
 _AHEAD = 1    # blocks computed ahead around a box (see ensure)
+_WHOLE = 2.0  # a fill whose noise costs 1/_WHOLE of the rest of the grid's takes the rest (ensure)
 
 
 class CoefficientFolder:
@@ -244,12 +245,28 @@ class CoefficientFolder:
         if not todo.any():
             return
         # a growing lesion's box comes back for the blocks next to it: compute them now,
-        # in the same few hundred ufunc calls (their cost), instead of one fill per growth
-        t0, u0 = max(t0 - _AHEAD, 0), max(u0 - _AHEAD, 0)
-        t1, u1 = min(t1 + _AHEAD, self._filled.shape[0]), min(u1 + _AHEAD, self._filled.shape[1])
+        # in the same few hundred ufunc calls (their cost), instead of one fill per growth;
+        # half the box's extent ahead on each side, so that a box growing to n blocks
+        # across is filled in about log2(n) windows, not n
+        ar, ac = max(_AHEAD, (t1 - t0) // 2), max(_AHEAD, (u1 - u0) // 2)
+        t0, u0 = max(t0 - ar, 0), max(u0 - ac, 0)
+        t1, u1 = min(t1 + ar, self._filled.shape[0]), min(u1 + ac, self._filled.shape[1])
         todo = ~self._filled[t0:t1, u0:u1]
         rows, cols = np.flatnonzero(todo.any(axis=1)), np.flatnonzero(todo.any(axis=0))
         t0, t1, u0, u1 = t0 + rows[0], t0 + rows[-1] + 1, u0 + cols[0], u0 + cols[-1] + 1
+        # A window of a correlated field costs its area plus the noise margin 2R of the
+        # smoothing on each axis, and a later window recomputes the blocks it spans: a
+        # growing lesion on a grid sized for it (the surface pipeline's patches) drew its
+        # field 3-4 times over in growing windows. When this fill costs at least 1/_WHOLE
+        # of filling every block left, fill those at once (same values: windows give the
+        # bits of the whole field).
+        m = 2 * self._noise_margin()
+        left = ~self._filled
+        lr, lc = np.flatnonzero(left.any(axis=1)), np.flatnonzero(left.any(axis=0))
+        rest = (min((lr[-1] + 1) * _FILL, H) - lr[0] * _FILL + m) * (min((lc[-1] + 1) * _FILL, W) - lc[0] * _FILL + m)
+        here = (min(t1 * _FILL, H) - t0 * _FILL + m) * (min(u1 * _FILL, W) - u0 * _FILL + m)
+        if _WHOLE * here >= rest:
+            t0, t1, u0, u1 = lr[0], lr[-1] + 1, lc[0], lc[-1] + 1
         win = (t0 * _FILL, min(t1 * _FILL, H), u0 * _FILL, min(u1 * _FILL, W))
         wr0, wr1, wc0, wc1 = win
         outside = None if self.mask is None else ~self.mask[wr0:wr1, wc0:wc1]
@@ -270,6 +287,11 @@ class CoefficientFolder:
                 if wc1 == W:
                     a[wr0:wr1 + 2, W + 1] = out
         self._filled[t0:t1, u0:u1] = True
+
+    def _noise_margin(self) -> int:
+        """The largest smoothing half-width R (lattice cells) of the lazily drawn fields."""
+        return max([n.R for term in self._own.values() for x in term if isinstance(x, CorrelatedTerm)
+                    for n in x.noise] or [0])
 
     @staticmethod
     def _snap(x, scale):

@@ -5,7 +5,7 @@ import pytest
 from core.model.presets import load_preset
 from core.surface.clusters import Cluster
 from core.surface.settings import LesionSettings, PatchSpec
-from core.surface.simulate import (ClusterRun, SizeStop, colour_variation_term, irregularity_term,
+from core.surface.simulate import (ClusterRun, PresetSimulator, SizeStop, colour_variation_term, irregularity_term,
                                    simulate_cluster)
 
 MM_PER_EL = 0.1          # element scale 1.4 at 14 el/mm
@@ -121,3 +121,33 @@ def test_cluster_run_in_slices_reports_progress():
     while not run.advance(0.0):
         pass
     assert run.progress == 1.0 and 288 <= run.result().steps <= 300
+
+
+def test_a_cluster_grown_to_its_grid_draws_its_fields_about_once(monkeypatch):
+    """The correlated fields of a growing cluster are drawn in windows that grow ahead of its
+    boxes (and take the rest of the grid once that is cheaper), not re-drawn over the whole
+    box at every growth: the largest cluster of 300 lentigines on the body (8 lesions growing
+    over a 376² grid) draws each field's noise at most ~2× the grid's (it drew
+    2.8-3.3× before). Same values either way (windows have the whole field's bits)."""
+    from core.model import fields
+    from core.surface.pipeline import cluster, place
+    from tests.core.surface.meshes import makehuman_body
+
+    drawn: dict = {}
+    real = fields.CorrelatedNoise.window
+
+    def window(self, r0, r1, c0, c1, chunk=None):
+        whole = (self.shape[0] + 2 * self.R) * (self.shape[1] + 2 * self.R)
+        d = drawn.setdefault(id(self), [0, whole])
+        d[0] += (r1 - r0 + 2 * self.R) * (c1 - c0 + 2 * self.R)
+        return real(self, r0, r1, c0, c1, chunk)
+
+    monkeypatch.setattr(fields.CorrelatedNoise, "window", window)
+    st = LesionSettings(count=300, seed=2)
+    sim = PresetSimulator(st)
+    big = max(cluster(place(makehuman_body(), st), st, sim), key=lambda c: c.spec.shape[0])
+    assert big.spec.shape[0] > 300 and len(big.members) > 4
+    drawn.clear()
+    M = simulate_cluster(big, sim, st).M
+    assert (M > sim.M_d * 1.1).mean() > 0.1                 # the lesions spread over the grid
+    assert len(drawn) == 2 and all(n <= 2.2 * whole for n, whole in drawn.values())
