@@ -26,7 +26,7 @@ __all__ = ["CoefficientFolder", "LAZY_TERMS"]
 LAZY_TERMS = ("G_f", "L_f", "D_f", "G_b", "L_b", "D_b")
 _FILL = 32
 _AHEAD = 1    # blocks computed ahead around a box (see ensure)
-_WHOLE = 2.0  # a fill whose noise costs 1/_WHOLE of the rest of the grid's takes the rest (ensure)
+_WHOLE = 4.0  # a fill whose noise costs 1/_WHOLE of the rest of the grid's takes the rest (ensure)
 
 
 class CoefficientFolder:

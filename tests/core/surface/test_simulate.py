@@ -127,7 +127,7 @@ def test_a_cluster_grown_to_its_grid_draws_its_fields_about_once(monkeypatch):
     """The correlated fields of a growing cluster are drawn in windows that grow ahead of its
     boxes (and take the rest of the grid once that is cheaper), not re-drawn over the whole
     box at every growth: the largest cluster of 300 lentigines on the body (8 lesions growing
-    over a 376² grid) draws each field's noise at most ~2× the grid's (it drew
+    over a 376² grid) draws each field's noise at most ~1.4× the grid's (it drew
     2.8-3.3× before). Same values either way (windows have the whole field's bits)."""
     from core.model import fields
     from core.surface.pipeline import cluster, place
@@ -150,4 +150,4 @@ def test_a_cluster_grown_to_its_grid_draws_its_fields_about_once(monkeypatch):
     drawn.clear()
     M = simulate_cluster(big, sim, st).M
     assert (M > sim.M_d * 1.1).mean() > 0.1                 # the lesions spread over the grid
-    assert len(drawn) == 2 and all(n <= 2.2 * whole for n, whole in drawn.values())
+    assert len(drawn) == 2 and all(n <= 1.5 * whole for n, whole in drawn.values())
