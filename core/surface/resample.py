@@ -275,8 +275,9 @@ def lesion_regions(dev: np.ndarray, M_d: float) -> np.ndarray:
 
 
 def front_fields(dev: np.ndarray, labels: np.ndarray, reach: int = FRONT_REACH,
-                 floor: float = FRONT_FLOOR, level: float = FRONT_LEVEL
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                 floor: float = FRONT_FLOOR, level: float = FRONT_LEVEL,
+                 slope_and_depth: bool = True
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
     """(plateau, front, |∇ front|, depth) of a grid's |dev| for :func:`front_transfer`.
 
     plateau: maximum of |dev| within ``reach`` elements (a disk), at least
@@ -284,7 +285,7 @@ def front_fields(dev: np.ndarray, labels: np.ndarray, reach: int = FRONT_REACH,
     [0, 1], and 1 on elements below ``level`` that the front encloses (a lighter spot
     inside is lesion); its gradient magnitude per element (central differences); depth:
     distance in elements inside the front (front ≥ ``level``; 1 on its first elements), 0
-    outside.
+    outside. ``slope_and_depth=False`` gives None for those two (the outline needs neither).
     """
     from scipy import ndimage
 
@@ -302,6 +303,8 @@ def front_fields(dev: np.ndarray, labels: np.ndarray, reach: int = FRONT_REACH,
     # yet filled: variegation inside, not holes of healthy skin)
     inside = ndimage.binary_fill_holes(front >= level)
     front[inside & (front < level)] = 1.0
+    if not slope_and_depth:                 # (the outline only: front_mask)
+        return P.astype(np.float32), front, None, None
     gy, gx = np.gradient(front)
     depth = ndimage.distance_transform_edt(inside).astype(np.float32)
     return P.astype(np.float32), front, np.hypot(gy, gx).astype(np.float32), depth
@@ -319,9 +322,32 @@ def front_mask(dev: np.ndarray, M_d: float, labels: np.ndarray | None = None,
     is measured on it: the visible lesion is the size asked for.
     """
     dev = np.asarray(dev, np.float32)
-    labels = lesion_regions(dev, M_d) if labels is None else labels
-    _, front, _, _ = front_fields(dev, labels, level=level)
+    if labels is None:
+        # every region (|dev| > 2 % of M_d) lies in its bounding box, so the labels, the
+        # plateau and the enclosed elements of the box plus a margin of the plateau's reach
+        # are those of the whole grid there; outside nothing is lesion (a size check on an
+        # early snapshot of a patch sized for the grown lesion is mostly healthy skin)
+        box = _region_box(dev, M_d, FRONT_REACH + 2)
+        if box is not None and (box[1] - box[0]) * (box[3] - box[2]) < dev.size:
+            r0, r1, c0, c1 = box
+            out = np.zeros(dev.shape, bool)
+            out[r0:r1, c0:c1] = front_mask(dev[r0:r1, c0:c1], M_d, level=level)
+            return out
+        labels = lesion_regions(dev, M_d)
+    _, front, _, _ = front_fields(dev, labels, level=level, slope_and_depth=False)
     return (front >= level) & (np.abs(dev) > THRESHOLD * M_d)
+
+
+def _region_box(dev: np.ndarray, M_d: float, margin: int) -> tuple[int, int, int, int] | None:
+    """(r0, r1, c0, c1) of the elements with |dev| > 2 % of M_d, grown by ``margin`` and
+    clipped to the grid; None when there are none."""
+    a = np.abs(dev) > 0.02 * M_d
+    rows, cols = np.flatnonzero(a.any(axis=1)), np.flatnonzero(a.any(axis=0))
+    if rows.size == 0:
+        return None
+    n0, n1 = dev.shape
+    return (max(int(rows[0]) - margin, 0), min(int(rows[-1]) + margin + 1, n0),
+            max(int(cols[0]) - margin, 0), min(int(cols[-1]) + margin + 1, n1))
 
 
 def front_transfer(a: np.ndarray, plateau: np.ndarray, front: np.ndarray, slope_px: np.ndarray,

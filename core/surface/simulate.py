@@ -190,10 +190,23 @@ class SizeStop:
         return int(round(steps * min(1.0, self.target_mm / d - 1.0)))
 
     def pick(self, snapshots, M_final: np.ndarray, steps: int) -> tuple[np.ndarray, int]:
-        """The earliest snapshot whose lesion reached the asked diameter, else the end."""
-        for step, M in snapshots:
-            if self.size_mm(M)[0] >= 0.97 * self.target_mm:
-                return np.asarray(M, dtype=np.float32), int(step)
+        """The earliest snapshot whose lesion reached the asked diameter, else the end.
+
+        Found by bisection over the snapshots (about 5 size checks instead of up to 24: a
+        check is a front outline, :func:`core.surface.resample.front_mask`): the drawn
+        lesion of one seed only grows with time (the F front spreads, M accumulates behind
+        it; thesis §4.4 growth), so "reached" is false and then true along the snapshots."""
+        snaps = list(snapshots)
+        lo, hi = 0, len(snaps)
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if self.size_mm(snaps[mid][1])[0] >= 0.97 * self.target_mm:
+                hi = mid
+            else:
+                lo = mid + 1
+        if lo < len(snaps):
+            step, M = snaps[lo]
+            return np.asarray(M, dtype=np.float32), int(step)
         return M_final, steps
 
 
