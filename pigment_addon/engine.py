@@ -120,7 +120,6 @@ class Job:
         self.settings = settings
         self.stages = int(stages)
         self.results: list = []
-        self._pending = [settings]
         self._job = None
         self.seconds = 0.0
         self.cancelled = False
@@ -166,26 +165,21 @@ class Job:
         if self._job is not None:
             self._job.cancel()
         self._job = None
-        self._pending = []
         self.cancelled = True
 
     def advance(self, max_seconds: float = 0.05) -> bool:
         from ..core.surface import pipeline as surface_lesions
 
-        if self.cancelled:
+        if self.cancelled or self.results:
             return True
         t0 = time.perf_counter()
         if self._job is None:
-            if not self._pending:
-                return True
             if self.targets is not None:
-                self._job = surface_lesions.TargetsJob(self.mesh, self.targets,
-                                                       self._pending.pop(0),
+                self._job = surface_lesions.TargetsJob(self.mesh, self.targets, self.settings,
                                                        stages=self.stage_fractions())
             else:
                 self._job = surface_lesions.LesionJob(self.mesh, self.base_rgb, self.encoding,
-                                                      self._pending.pop(0),
-                                                      stages=self.stage_fractions())
+                                                      self.settings, stages=self.stage_fractions())
         done = self._job.advance(max_seconds)
         self.seconds += time.perf_counter() - t0
         if not done:
@@ -193,7 +187,7 @@ class Job:
         stages = self._job.stage_results()       # per stage, one result per target
         self.results.extend(st if self.targets is not None else st[0] for st in stages)
         self._job = None
-        return not self._pending
+        return True
 
     def run(self, progress=None) -> list:
         """Synchronous loop (background mode, batch script)."""
