@@ -49,8 +49,8 @@ from .composite import (CompositedTexels, MergedTexels, colour_texels, common_M_
                         lesion_shades, pad_maps)
 from .outputs import compute_maps, map_names, write_maps
 from .placement import body_region_of_points, place_sites
-from .resample import (ClusterTexels, PatchField, SurfaceGeometry, SurfaceIndex, merge_clusters, patch_field,
-                       patch_texels, resample_cluster, sample_patch)
+from .resample import (ClusterTexels, PatchField, SurfaceGeometry, SurfaceIndex, merge_clusters,
+                       resample_cluster, resample_cluster_grids)
 from .settings import LesionSettings, PatchSpec, TextureResult
 from .simulate import (ClusterRun, PresetSimulator, SimulatedCluster, check_stages,
                        colour_variation_term, irregularity_term, simulate_cluster)
@@ -197,20 +197,9 @@ def resample_stages(geos: Sequence[SurfaceGeometry], cl: Cluster, grids: Sequenc
     """Stage 4 for several grids of one cluster (growth stages of one run, thesis §4.4): the
     patch's texels are found once; each grid is prepared and sampled there as
     :func:`resample` does (the same arrays, grid by grid)."""
-    geos = list(geos)
-    cand = geos[0].index.connected_candidates(cl.centre, cl.radius_mm, cl.seed_tris) if geos else None
-    texels = [patch_texels(g, cl, settings.normal_agreement, cand) for g in geos]
-    sizes = [t.mm_per_texel for t in texels if t.flat.size]
-    if not sizes:
-        empty = [ClusterTexels.empty(exclusion is not None) for _ in geos]
-        return [ResampledCluster(None, list(empty)) for _ in grids]
-    tmm = float(np.median(np.concatenate(sizes)))
-    out = []
-    for sc in grids:
-        fld = patch_field(cl, sc.M, M_d, tmm)
-        out.append(ResampledCluster(fld, [sample_patch(g, cl, fld, t, M_d, exclusion)
-                                          for g, t in zip(geos, texels)]))
-    return out
+    return [ResampledCluster(fld, tex) for fld, tex in resample_cluster_grids(
+        list(geos), cl, [sc.M for sc in grids], M_d, settings.normal_agreement,
+        vertex_exclusion=exclusion)]
 
 
 class LesionTexels:

@@ -16,6 +16,7 @@ lesion across the border of two targets has the same M on both sides.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,7 +28,7 @@ from .texels import MeshArrays, TexelSamples, interpolate_corners, rasterize, ve
 __all__ = ["SurfaceIndex", "SurfaceGeometry", "PatchTexels", "PatchField", "ClusterTexels",
            "FRONT_LEVEL", "FRONT_FILL", "FRONT_RAMP", "FRONT_REACH", "FRONT_FLOOR", "lesion_regions",
            "front_fields", "front_mask", "front_transfer",
-           "patch_texels", "patch_field", "sample_patch", "resample_cluster", "merge_clusters",
+           "patch_texels", "patch_field", "sample_patch", "resample_cluster", "resample_cluster_grids", "merge_clusters",
            "texel_exclusion"]
 
 
@@ -475,14 +476,29 @@ def resample_cluster(geos: list[SurfaceGeometry], cl: Cluster, M: np.ndarray, M_
     (:func:`patch_field`), so targets that meet show the same M at their border. Returns
     ``(field, texels per target)``; ``field`` is None when no target has a texel in the patch.
     """
+    return resample_cluster_grids(geos, cl, [M], M_d, normal_agreement, vertex_exclusion)[0]
+
+
+def resample_cluster_grids(geos: list[SurfaceGeometry], cl: Cluster, Ms: Sequence[np.ndarray],
+                           M_d: float, normal_agreement: float,
+                           vertex_exclusion: np.ndarray | None = None
+                           ) -> list[tuple[PatchField | None, list[ClusterTexels]]]:
+    """:func:`resample_cluster` for several grids of one cluster (the growth stages of one
+    run, thesis §4.4): the patch's texels are found once, each grid is prepared and sampled
+    there. One ``(field, texels per target)`` per grid."""
     cand = geos[0].index.connected_candidates(cl.centre, cl.radius_mm, cl.seed_tris) if geos else None
     texels = [patch_texels(g, cl, normal_agreement, cand) for g in geos]
     sizes = [t.mm_per_texel for t in texels if t.flat.size]
     if not sizes:
-        return None, [ClusterTexels.empty(vertex_exclusion is not None) for _ in geos]
+        return [(None, [ClusterTexels.empty(vertex_exclusion is not None) for _ in geos])
+                for _ in Ms]
     tmm = float(np.median(np.concatenate(sizes)))
-    field = patch_field(cl, M, M_d, tmm)
-    return field, [sample_patch(g, cl, field, t, M_d, vertex_exclusion) for g, t in zip(geos, texels)]
+    out = []
+    for M in Ms:
+        field = patch_field(cl, M, M_d, tmm)
+        out.append((field, [sample_patch(g, cl, field, t, M_d, vertex_exclusion)
+                            for g, t in zip(geos, texels)]))
+    return out
 
 
 def merge_clusters(flat_parts: list, m_parts: list, id_parts: list, M_d: float,
